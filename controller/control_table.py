@@ -188,9 +188,36 @@ LEGACY_REGISTERS: Mapping[str, Register] = MappingProxyType(
 )
 
 #: Indirect Address n is at INDIRECT_ADDRESS_BASE + 2*(n-1) (RW, 2 bytes, range 64 ~ 661) and its
-#: Indirect Data at INDIRECT_DATA_BASE + (n-1) (1 byte), for n up to the model's count (the 4xx/5xx
-#: models continue at 578/634 for n = 29 ~ 56).
+#: Indirect Data at INDIRECT_DATA_BASE + (n-1) (1 byte), for n = 1 ~ INDIRECT_COUNT (the e-Manual
+#: continues at 578/634 for n = 29 ~ 56; those are not listed here).
 INDIRECT_ADDRESS_BASE = 168
+INDIRECT_DATA_BASE = 224
+INDIRECT_COUNT = 28
+#: Indirect Address range (e-Manual: "64 ~ 661, EEPROM address can't be assigned").
+INDIRECT_TARGET_RANGE = (64, 661)
+
+# Indirect Address 1 ~ 28 (168, 170 ~ 222: 2 bytes, RW, initial value 224 + (n-1)) and Indirect
+# Data 1 ~ 28 (224 ~ 251: 1 byte, RW, initial 0), from the RAM-area table of the XL430-W250 page
+# (https://emanual.robotis.com/docs/en/dxl/x/xl430-w250/#indirect-address); the other four models
+# list the same addresses. Both are in the RAM area, so they return to these initial values at
+# power-on and reboot. The X-series pages state the write lock only for the EEPROM area (Torque
+# Enable(64) = 0) and give no such condition for Indirect Address: it is writable with torque on.
+_COMMON.update(
+    {
+        f"Indirect_Address_{n}": Register(
+            INDIRECT_ADDRESS_BASE + 2 * (n - 1), 2, RW, "control-table address 64 ~ 661"
+        )
+        for n in range(1, INDIRECT_COUNT + 1)
+    }
+)
+_COMMON.update(
+    {
+        f"Indirect_Data_{n}": Register(
+            INDIRECT_DATA_BASE + (n - 1), 1, RW, "the byte at Indirect Address n"
+        )
+        for n in range(1, INDIRECT_COUNT + 1)
+    }
+)
 
 
 class OperatingMode(IntEnum):
@@ -319,6 +346,7 @@ _COMMON_RANGES: dict[str, tuple[int, int]] = {
     "Bus_Watchdog": (0, 127),
     "Profile_Acceleration": (0, 32767),
     "Profile_Velocity": (0, 32767),
+    **{f"Indirect_Address_{n}": INDIRECT_TARGET_RANGE for n in range(1, INDIRECT_COUNT + 1)},
 }
 
 _COMMON_DEFAULTS: dict[str, int] = {
@@ -346,6 +374,7 @@ _COMMON_DEFAULTS: dict[str, int] = {
     "Bus_Watchdog": 0,
     "Profile_Acceleration": 0,
     "Profile_Velocity": 0,
+    **{f"Indirect_Address_{n}": INDIRECT_DATA_BASE + (n - 1) for n in range(1, INDIRECT_COUNT + 1)},
 }
 
 _ALL_MODES = frozenset(int(m) for m in OperatingMode)

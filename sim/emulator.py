@@ -16,7 +16,11 @@ Usage::
         clock.advance(1.0)                         # motion follows the injected clock
         ph.read4ByteTxRx(port, 1, 132)             # present position
 
+        emu.delay_replies(0.06, 1, deliver=True)   # hardware faults: see "Faults" below
+        emu.power_cycle(2, after=0.5)
+
     python -m sim.emulator --ids 1 2 3             # prints the pty path, serves until Ctrl-C
+    python -m sim.emulator --control               # ... and takes commands on stdin (JSON replies)
 
 What is emulated (e-Manual Protocol 2.0 and the X-series control tables in
 ``controller.control_table``): ping (also broadcast), read, write, reg write / action, factory
@@ -26,12 +30,25 @@ Access) and the Alert bit while Hardware Error Status is non-zero; Status Return
 EEPROM lock while torque is on; read-only items; Min/Max Position Limit; latched hardware errors
 with Shutdown (torque off, cleared only by a reboot); the Bus Watchdog (20 ms units; reads -1
 after tripping and refuses Goal writes with Data Range Error until 0 is written); Baud Rate and
-Return Delay Time.
+Return Delay Time; Indirect Address/Data 1 ~ 28 (168 ~ 251); Firmware Version per servo (below
+45 no Fast Sync/Bulk Read, below 38 no Bus Watchdog); a turn count that a boot forgets.
 
 Motion comes from a :class:`Plant` (default :class:`ProfilePlant`: the velocity-based or
 time-based trapezoidal profile of Profile Velocity/Acceleration, 0 meaning the model's no-load
 speed capped by Velocity Limit). Time comes from ``clock`` (``time.monotonic`` by default); the
-SDK's own timeouts and the optional wire timing always use real time.
+SDK's own timeouts, reply delays, adapter latency and the optional wire timing always use real
+time; scheduled errors and power cycles, the watchdog and boot silence use ``clock``.
+
+Faults (methods of :class:`Emulator`; ``gimbal emulate`` flags and control commands in
+brackets): ``drop_replies`` [drop], ``corrupt_replies`` [corrupt], ``delay_replies`` [delay;
+``--late-replies`` with ``deliver``], ``set_adapter_latency`` / ``adapter_latency``
+[adapter-latency; ``--adapter-latency``], ``duplicate_replies`` [duplicate;
+``--duplicate-replies``], ``inject_hardware_error`` [hardware-error], ``reboot`` [reboot],
+``power_cycle`` [power-cycle], ``inject_noise``, ``vanish``, ``clear_faults`` [clear];
+``ServoSpec(firmware=..., status_return_level=...)`` [``--firmware``,
+``--status-return-level``]; ``boot_silence`` [``--boot-silence``]. :attr:`Emulator.stats`
+counts them. The control channel (:func:`control_loop`, :func:`control_command`) answers each
+stdin line with one JSON line; ``tests/emulator_process.py`` drives it from a test.
 
 Choices where the e-Manual is silent (documented so tests can rely on them):
 
@@ -42,20 +59,48 @@ Choices where the e-Manual is silent (documented so tests can rely on them):
 - The watchdog is fed by any instruction addressed to the servo (its id, broadcast, or its id in
   a sync/bulk list). A non-zero write to Bus Watchdog while it reads -1 is refused (Data Range).
 - Torque Enable = 1 while a Shutdown error is latched is refused with Result Fail.
-- A new instruction packet on the bus discards replies not yet sent (a real bus would collide),
-  so a reply delayed past the SDK's timeout never answers the next request.
+- A new instruction packet on the bus discards replies the servos have not yet sent (a real bus
+  would collide), so a reply delayed by the servo past the SDK's timeout never answers the next
+  request. Bytes the adapter holds (``delay_replies(..., deliver=True)``, adapter latency) are
+  past the bus: they reach the host, in the order sent, even while it waits for a later reply;
+  ``Stats.late`` counts replies read after a later instruction arrived.
+- A duplicated reply is the same bytes twice in one write; the SDK reads the first, and its
+  next ``clearPort`` drops the copy if it has arrived.
 - Fast Sync/Bulk Read: a missing servo leaves a gap, so the master receives a short packet
-  (COMM_RX_CORRUPT in the SDK) rather than a shortened but valid one.
-- Indirect Address/Data, External Ports and Present Load physics are not emulated (Access Error
-  or zero).
+  (COMM_RX_CORRUPT in the SDK) rather than a shortened but valid one. A servo whose firmware
+  predates them ignores the packet entirely (no reply, watchdog not fed), as a missing servo.
+- Firmware below 38: any read or write that touches Bus Watchdog(98) is an Access Error.
+- Turn count: the servo reports the plant's position less a multiple of 4096 (``turn_offset``)
+  plus Homing Offset. A reboot or power cycle outside Position Control Mode, and the Clear
+  instruction, choose the multiple that puts the encoder part within 0 ~ 4095; Homing Offset
+  is not touched, Goal Position is mapped through the same offset (a Clear shifts the Goal
+  Position register with it, so nothing moves). Position Control Mode keeps the plant's count
+  over a boot (the e-Manual's single-turn reset there is not emulated).
+- ``power_cycle`` and ``reboot`` do the same to the servo (RAM to defaults, Indirect Address
+  included, torque off, errors cleared, turns forgotten); a power cycle can be scheduled. With
+  ``boot_silence`` the servo then ignores the bus for that much clock time (not after the
+  power-on at start). Status Return Level returns to the ServoSpec's value, the servo's default.
+- Indirect Data n reads the byte at Indirect Address n, all bytes of one read from one snapshot
+  of the table; a target inside Indirect Data reads that item's own stored byte (the initial
+  map makes each Indirect Data a plain byte), a target past 251 reads 0. Writes go through to
+  the target register with its access, range and limits; a multi-byte register must be written
+  whole in one packet (any Indirect Data order), else Data Length Error; a target no register
+  holds is an Access Error. Indirect Address accepts 64 ~ 661 with torque on (the X-series
+  e-Manual locks only the EEPROM area).
+- External Ports, Indirect Address/Data 29 ~ 56 and Present Load physics are not emulated
+  (Access Error or zero).
 """
 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import fcntl
 import functools
+import json
+import math
 import os
+import queue
 import select
 import sys
 import termios
@@ -65,7 +110,7 @@ import tty
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from types import TracebackType
-from typing import IO, Self
+from typing import IO, Any, Self
 
 from controller import control_table as ct
 from controller.control_table import HardwareError
@@ -98,6 +143,8 @@ __all__ = [
     "ServoSpec",
     "Stats",
     "VirtualServo",
+    "control_command",
+    "control_loop",
     "main",
     "serve",
 ]
@@ -114,11 +161,16 @@ class _ReplyFaults:
     corrupt_every: int = 0  # 0 = off; 1 = every reply; n = every n-th
     corrupt_count: int = 0
     delay: float = 0.0  # extra real-time hold [s]
+    deliver: bool = False  # the delay is the adapter's: a later instruction does not discard it
+    duplicate_every: int = 0  # 0 = off; n = every n-th reply is sent twice
+    duplicate_count: int = 0
 
 
 @dataclass(slots=True)
 class Stats:
-    """Counters for tests and logs."""
+    """Counters for tests and logs. ``late``: replies that reached the host after a later
+    instruction had arrived; ``duplicated``: replies sent twice; ``boots``: reboots, power
+    cycles and factory resets since the start."""
 
     packets: int = 0
     corrupt_received: int = 0
@@ -126,6 +178,27 @@ class Stats:
     dropped: int = 0
     corrupted: int = 0
     ignored_baud: int = 0
+    late: int = 0
+    duplicated: int = 0
+    boots: int = 0
+
+
+class _Held(tuple[float, bytes]):
+    """A reply on its way to the host; unpacks as ``(release, data)``.
+
+    ``release``: time.monotonic() at which the host can read it; ``sent``: when its last byte left
+    the servo; ``kept``: held by the adapter (delivered late or adapter latency), so a later
+    instruction discards it only if it arrives before ``sent``; otherwise any later instruction
+    discards it; ``seq``: Stats.packets when it was queued (a later instruction makes it late)."""
+
+    sent: float
+    kept: bool
+    seq: int
+
+    def __new__(cls, release: float, data: bytes, sent: float, kept: bool, seq: int) -> Self:
+        held = super().__new__(cls, (release, data))
+        held.sent, held.kept, held.seq = sent, kept, seq
+        return held
 
 
 def _termios_speeds() -> dict[int, int]:
@@ -159,6 +232,14 @@ def _termios_speeds() -> dict[int, int]:
 _SPEEDS = _termios_speeds()
 
 
+def _seconds(value: float, what: str) -> float:
+    """``value`` as a finite duration >= 0 [s], else ValueError naming ``what``."""
+    t = float(value)
+    if not (math.isfinite(t) and t >= 0.0):
+        raise ValueError(f"expected {what} >= 0 [s], got {value}")
+    return t
+
+
 # --- the emulator ------------------------------------------------------------------------------
 
 
@@ -181,6 +262,13 @@ class Emulator:
         held for Return Delay Time plus its own bytes. The pty itself moves bytes at once.
     reply_to_bad_crc : bool
         Answer a unicast packet whose CRC fails with a CRC Error status (else stay silent).
+    adapter_latency : float
+        Real time [s] between a reply leaving the servo and the host reading it (a USB
+        adapter's latency timer, hubs, a VM); such bytes are never discarded by a new
+        instruction, and replies reach the host in the order they were sent.
+    boot_silence : float
+        Clock time [s] a servo ignores the bus after a reboot, power cycle or factory reset
+        (not after the power-on at start).
     """
 
     def __init__(
@@ -192,6 +280,8 @@ class Emulator:
         plant: Plant | None = None,
         wire_timing: bool = False,
         reply_to_bad_crc: bool = True,
+        adapter_latency: float = 0.0,
+        boot_silence: float = 0.0,
     ) -> None:
         specs = list(servos) if servos is not None else [ServoSpec(i) for i in (1, 2, 3)]
         ids = [s.id for s in specs]
@@ -205,10 +295,13 @@ class Emulator:
         self.plant: Plant = plant or ProfilePlant({s.id: s.position for s in specs}, start=now)
         self.servos: dict[int, VirtualServo] = {
             s.id: VirtualServo(
-                s.id, ct.model(s.model), self.plant, by_rate[baudrate], now, s.voltage
+                s.id, ct.model(s.model), self.plant, by_rate[baudrate], now, s.voltage,
+                firmware=s.firmware, status_return_level=s.status_return_level,
             )
             for s in specs
-        }
+        }  # fmt: skip
+        self.adapter_latency = _seconds(adapter_latency, "adapter_latency")
+        self.boot_silence = _seconds(boot_silence, "boot_silence")
         self.wire_timing = wire_timing
         self._baudrate = baudrate
         self._bus_free = 0.0  # time.monotonic() when the last byte on the line has gone
@@ -216,10 +309,11 @@ class Emulator:
         self.stats = Stats()
         self._lock = threading.RLock()
         self._parser = PacketParser()
-        self._out: list[tuple[float, bytes]] = []  # (release time.monotonic(), bytes)
+        self._out: list[_Held] = []  # unpack as (release time.monotonic(), bytes)
         self._noise = b""
         self._faults: dict[int | None, _ReplyFaults] = {}
         self._scheduled: list[tuple[float, int, int]] = []  # (clock time, servo key, mask)
+        self._scheduled_boots: list[tuple[float, int]] = []  # (clock time, servo key)
         self._master: int | None = None
         self._slave: int | None = None
         self._port = ""
@@ -346,6 +440,9 @@ class Emulator:
                 for item in self._scheduled:
                     if item[0] <= now:
                         events.append((item[0], functools.partial(self._fire, item)))
+                for boot in self._scheduled_boots:
+                    if boot[0] <= now:
+                        events.append((boot[0], functools.partial(self._fire_boot, boot)))
                 if not events:
                     break
                 t, action = min(events, key=lambda e: e[0])
@@ -357,6 +454,41 @@ class Emulator:
         self._scheduled.remove(item)
         _, key, mask = item
         self.servos[key].raise_error(mask)
+
+    def _fire_boot(self, item: tuple[float, int]) -> None:
+        self._scheduled_boots.remove(item)
+        self._boot(self.servos[item[1]], item[0])
+
+    def _boot(self, servo: VirtualServo, at: float) -> None:
+        """Boot ``servo`` at clock time ``at`` (motion already integrated up to it)."""
+        servo.boot(at)
+        servo.silent_until = at + self.boot_silence
+        self.stats.boots += 1
+
+    def snapshot(self) -> dict[str, Any]:
+        """The state a test or the control channel reports: ``{"t": clock, "servos": {"1":
+        {...}, ...}, "stats": {...}}`` (servos by their id at construction; see ``state`` in
+        :func:`control_command`)."""
+        with self._lock:
+            self.update()
+            now = self.clock()
+            servos = {}
+            for key, servo in self.servos.items():
+                servo.refresh(now)
+                v = servo.values
+                servos[str(key)] = {
+                    "id": v["ID"],
+                    "torque": v["Torque_Enable"],
+                    "present": v["Present_Position"],
+                    "goal": v["Goal_Position"],
+                    "hardware_error": servo.hardware_error,
+                    "bus_watchdog": v["Bus_Watchdog"],
+                    "turn_offset": servo.turn_offset,
+                    "status_return_level": v["Status_Return_Level"],
+                    "boots": servo.boots,
+                    "firmware": servo.firmware,
+                }
+            return {"t": now, "servos": servos, "stats": dataclasses.asdict(self.stats)}
 
     # -- fault injection -------------------------------------------------------------------------
 
@@ -378,12 +510,36 @@ class Emulator:
             rule = self._rule(key)
             rule.corrupt_every, rule.corrupt_count = every, 0
 
-    def delay_replies(self, delay: float, servo_id: int | None = None) -> None:
-        """Hold replies an extra ``delay`` [s] of real time (past the SDK's ~34 ms timeout:
-        COMM_RX_TIMEOUT). The next instruction discards a reply still held."""
+    def delay_replies(
+        self, delay: float, servo_id: int | None = None, *, deliver: bool = False
+    ) -> None:
+        """Hold replies of ``servo_id`` (None: of all servos) an extra ``delay`` [s] of real
+        time (past the SDK's ~34 ms timeout: COMM_RX_TIMEOUT).
+
+        ``deliver=False``: the servo answers late, and the next instruction discards a reply
+        not yet sent. ``deliver=True``: the servo answered in time and the adapter holds the
+        bytes; they reach the host late, possibly while it waits for its next reply."""
+        delay = _seconds(delay, "delay")
         with self._lock:
             key = None if servo_id is None else self.servo(servo_id).key
-            self._rule(key).delay = delay
+            rule = self._rule(key)
+            rule.delay, rule.deliver = delay, deliver
+
+    def set_adapter_latency(self, latency: float) -> None:
+        """Every reply from now on reaches the host ``latency`` [s] after the servo sent it."""
+        latency = _seconds(latency, "adapter latency")
+        with self._lock:
+            self.adapter_latency = latency
+
+    def duplicate_replies(self, servo_id: int | None = None, every: int = 1) -> None:
+        """Send every ``every``-th reply of ``servo_id`` (None: of all servos) twice, back to
+        back (the SDK reads the first; the copy waits in the host's buffer)."""
+        if every < 1:
+            raise ValueError(f"expected every >= 1, got {every}")
+        with self._lock:
+            key = None if servo_id is None else self.servo(servo_id).key
+            rule = self._rule(key)
+            rule.duplicate_every, rule.duplicate_count = every, 0
 
     def inject_hardware_error(
         self, servo_id: int, error: int | str | HardwareError, after: float | None = None
@@ -400,10 +556,23 @@ class Emulator:
                 self._scheduled.append((self.clock() + after, servo.key, mask))
 
     def reboot(self, servo_id: int) -> None:
-        """Reboot a servo as after a brown-out: RAM to defaults, torque off, errors cleared."""
+        """Reboot a servo as the Reboot instruction does: RAM to defaults, torque off, errors
+        cleared, the turn count forgotten (outside Position Control Mode)."""
         with self._lock:
             self.update()
-            self.servo(servo_id).boot(self.clock())
+            self._boot(self.servo(servo_id), self.clock())
+
+    def power_cycle(self, servo_id: int, after: float | None = None) -> None:
+        """A brown-out of ``servo_id`` now or ``after`` [s] of clock time: as :meth:`reboot`
+        (the servo cannot tell a power cycle from a reboot; the host sees torque off, RAM at its
+        defaults and Present Position back within one turn)."""
+        with self._lock:
+            servo = self.servo(servo_id)
+            if after is None:
+                self.update()
+                self._boot(servo, self.clock())
+            else:
+                self._scheduled_boots.append((self.clock() + _seconds(after, "after"), servo.key))
 
     def inject_noise(self, data: bytes) -> None:
         """Send ``data`` on the line just before the next reply (the SDK must resynchronise)."""
@@ -411,10 +580,13 @@ class Emulator:
             self._noise += bytes(data)
 
     def clear_faults(self) -> None:
-        """Remove reply faults and scheduled errors (latched errors stay until a reboot)."""
+        """Remove reply faults (drops, corruption, delays, duplicates), scheduled errors and
+        power cycles, and pending noise. Latched errors stay until a reboot; the adapter
+        latency stays (it is the adapter's: set_adapter_latency(0) removes it)."""
         with self._lock:
             self._faults.clear()
             self._scheduled.clear()
+            self._scheduled_boots.clear()
             self._noise = b""
 
     def vanish(self, timeout: float = 2.0) -> None:
@@ -456,12 +628,23 @@ class Emulator:
                 elif self._parser.pending and wall - last_byte > INTER_BYTE_TIMEOUT:
                     self._parser.reset()
                 self.update()
-                due = [b for t, b in self._out if t <= wall]
-                self._out = [(t, b) for t, b in self._out if t > wall]
+                due = self._take_due(wall)
             for chunk in due:
                 with contextlib.suppress(OSError):
                     os.write(master, chunk)
             self._loops += 1
+
+    def _take_due(self, wall: float) -> list[bytes]:
+        """Remove and return the replies due by ``wall`` (time.monotonic()), counting late ones."""
+        due = [h for h in self._out if h[0] <= wall]
+        self._out = [h for h in self._out if h[0] > wall]
+        self.stats.late += sum(1 for h in due if h.seq < self.stats.packets)
+        return [h[1] for h in due]
+
+    def _discard_unsent(self, wall: float) -> None:
+        """A new packet on the bus: replies still held would collide; bytes the servos had sent
+        before it into the adapter still reach the host."""
+        self._out = [h for h in self._out if h.kept and h.sent < wall]
 
     def _line_rate(self) -> int | None:
         """The pty's current speed as set by pyserial [bit/s]; None if termios cannot name it."""
@@ -482,17 +665,18 @@ class Emulator:
                 self._bus_free = wall
             if isinstance(item, CorruptPacket):
                 self.stats.corrupt_received += 1
-                self._out.clear()
+                self._discard_unsent(wall)
                 self._on_corrupt(item, wall)
             elif not item.is_status:
                 self.stats.packets += 1
-                self._out.clear()  # a new instruction: replies still held would collide
+                self._discard_unsent(wall)
                 self.update()
                 self._dispatch(item, wall)
 
     def _listening(self, rate: int | None) -> Iterator[VirtualServo]:
+        now = self.clock()
         for servo in self.servos.values():
-            if servo.values["Protocol_Type"] != 2:
+            if servo.values["Protocol_Type"] != 2 or servo.silent_until > now:
                 continue
             if rate is not None and ct.BAUD_RATES[servo.values["Baud_Rate"]] != rate:
                 self.stats.ignored_baud += 1
@@ -541,7 +725,7 @@ class Emulator:
                 self._reply(servo, servo.status_error(error), params, wall, inst)
             if inst == Instruction.REBOOT and error == 0:
                 self.update()
-                servo.boot(now)
+                self._boot(servo, self.clock())
 
     def _single(self, servo: VirtualServo, inst: int, p: bytes, now: float) -> tuple[int, bytes]:
         """Run one unicast-style instruction; returns (error code, reply params)."""
@@ -571,6 +755,8 @@ class Emulator:
                 if len(p) != 1 or p[0] not in (0x01, 0x02, 0xFF):
                     raise RefusedError(ErrorCode.DATA_RANGE)
                 servo.factory_reset(p[0], now)
+                servo.silent_until = now + self.boot_silence
+                self.stats.boots += 1
             elif inst == Instruction.CLEAR:
                 if bytes(p) != b"\x01\x44\x58\x4c\x22":
                     raise RefusedError(ErrorCode.DATA_RANGE)
@@ -586,6 +772,9 @@ class Emulator:
     ) -> None:
         """Sync/bulk read and write (always broadcast)."""
         inst, p = pkt.instruction, pkt.params
+        if inst in (Instruction.FAST_SYNC_READ, Instruction.FAST_BULK_READ):
+            # Older firmware does not know the instruction: it ignores the packet entirely.
+            by_id = {i: s for i, s in by_id.items() if s.has_fast_read}
         requests: list[tuple[int, int, int, bytes]] = []  # (id, address, length, data)
         if inst in (Instruction.SYNC_READ, Instruction.FAST_SYNC_READ, Instruction.SYNC_WRITE):
             if len(p) < 4:
@@ -654,20 +843,57 @@ class Emulator:
             delay = max(delay, rule.delay)
         return drop, corrupt, delay
 
+    def _reply_extras(self, servo: VirtualServo) -> tuple[bool, bool]:
+        """(duplicate, deliver) for the next reply of ``servo``; counts it for duplication.
+        ``deliver`` is that of the rule giving the longest delay."""
+        duplicate = deliver = False
+        longest = 0.0
+        for key in (servo.key, None):
+            rule = self._faults.get(key)
+            if rule is None:
+                continue
+            if rule.duplicate_every:
+                rule.duplicate_count += 1
+                duplicate |= rule.duplicate_count % rule.duplicate_every == 0
+            if rule.delay > longest:
+                longest, deliver = rule.delay, rule.deliver
+        return duplicate, deliver
+
     def _release_time(self, servo: VirtualServo, nbytes: int, wall: float, delay: float) -> float:
+        """When the reply's last byte has left the servo (time.monotonic())."""
         t = wall + delay
         if self.wire_timing:
-            start = max(t, self._out[-1][0] if self._out else t)
+            start = max(t, max((h.sent for h in self._out), default=t))
             rate = ct.BAUD_RATES[servo.values["Baud_Rate"]]
             delay_s = servo.values["Return_Delay_Time"] * ct.RETURN_DELAY_UNIT_S
             t = start + delay_s + nbytes * 10 / rate  # 10 bits per byte: start, 8 data, stop
             self._bus_free = max(self._bus_free, t)
         return t
 
-    def _send(self, data: bytes, release: float) -> None:
+    def _queue(
+        self, servo: VirtualServo, data: bytes, wall: float, delay: float, duplicate: bool,
+        deliver: bool,
+    ) -> None:  # fmt: skip
+        """Put one reply on its way: held by the servo (``delay``, unless ``deliver``) or by the
+        adapter (``delay`` if ``deliver``, plus the adapter latency)."""
+        if duplicate:
+            data += data
+            self.stats.duplicated += 1
+        sent = self._release_time(servo, len(data), wall, 0.0 if deliver else delay)
+        release = sent + (delay if deliver else 0.0) + self.adapter_latency
+        kept = deliver or self.adapter_latency > 0
+        if kept:
+            # Through the adapter bytes stay in order: nothing overtakes a reply held there.
+            release = max(release, max((h[0] for h in self._out), default=release))
+        self._send(data, release, sent, kept)
+
+    def _send(
+        self, data: bytes, release: float, sent: float | None = None, kept: bool = False
+    ) -> None:
         if self._noise:
             data, self._noise = self._noise + data, b""
-        self._out.append((release, data))
+        sent = release if sent is None else sent
+        self._out.append(_Held(release, data, sent, kept, self.stats.packets))
         self._out.sort(key=lambda item: item[0])
         self.stats.replies += 1
 
@@ -683,11 +909,12 @@ class Emulator:
         if drop:
             self.stats.dropped += 1
             return
+        duplicate, deliver = self._reply_extras(servo)
         data = status_packet(servo.values["ID"], error, params)
         if corrupt:
             data = data[:-1] + bytes((data[-1] ^ 0xFF,))
             self.stats.corrupted += 1
-        self._send(data, self._release_time(servo, len(data), wall, delay))
+        self._queue(servo, data, wall, delay, duplicate, deliver)
 
     def _fast_reply(
         self,
@@ -723,7 +950,8 @@ class Emulator:
             data = data[:-1] + bytes((data[-1] ^ 0xFF,))
             self.stats.corrupted += 1
         first = next(s for _, s, *_ in results if s is not None)
-        self._send(data, self._release_time(first, len(data), wall, delay))
+        duplicate, deliver = self._reply_extras(first)
+        self._queue(first, data, wall, delay, duplicate, deliver)
 
 
 # --- command line ------------------------------------------------------------------------------
@@ -738,20 +966,182 @@ def serve(
     note: str = "",
     out: IO[str] | None = None,
     stop: threading.Event | None = None,
+    adapter_latency: float = 0.0,
+    boot_silence: float = 0.0,
+    setup: Callable[[Emulator], None] | None = None,
+    control: bool = False,
+    inp: IO[str] | None = None,
 ) -> int:
     """Run an emulator until Ctrl-C (or ``stop`` is set); prints the pty path first, then one
-    line describing the servos (``note`` appended, e.g. what moves them)."""
+    line describing the servos (``note`` appended, e.g. what moves them).
+
+    ``setup(emu)`` runs before the first line is printed (fault injection from flags). With
+    ``control`` the commands of :func:`control_command` are read from ``inp`` (stdin), one a
+    line, each answered with one JSON line on ``out``; ``quit`` or the end of ``inp`` stops.
+    """
     out = out if out is not None else sys.stdout
     stop = stop or threading.Event()
-    with Emulator(servos, baudrate=baudrate, wire_timing=wire_timing, plant=plant) as emu:
+    with Emulator(
+        servos, baudrate=baudrate, wire_timing=wire_timing, plant=plant,
+        adapter_latency=adapter_latency, boot_silence=boot_silence,
+    ) as emu:  # fmt: skip
+        if setup is not None:
+            setup(emu)
         desc = ", ".join(f"{s.values['ID']}: {s.spec.name}" for s in emu.servos.values())
+        how = "commands on stdin, quit to stop" if control else "Ctrl-C to stop"
         print(emu.port, file=out, flush=True)
-        print(f"emulating {desc} at {baudrate} bps on {emu.port}{note}; Ctrl-C to stop",
+        print(f"emulating {desc} at {baudrate} bps on {emu.port}{note}; {how}",
               file=out, flush=True)  # fmt: skip
         with contextlib.suppress(KeyboardInterrupt):
+            if control:
+                return control_loop(emu, inp if inp is not None else sys.stdin, out, stop)
             while not stop.wait(0.2):
                 pass
     return 0
+
+
+# --- the control channel -----------------------------------------------------------------------
+
+
+def control_loop(
+    emu: Emulator, inp: IO[str], out: IO[str], stop: threading.Event | None = None
+) -> int:
+    """Serve :func:`control_command` lines from ``inp`` until ``quit``, the end of ``inp`` or
+    ``stop``; each reply is one JSON line on ``out``, flushed. Returns the exit code (0)."""
+    lines: queue.Queue[str | None] = queue.Queue()
+
+    def pump() -> None:  # a thread, so that ``stop`` is seen while no line arrives
+        try:
+            for line in inp:
+                lines.put(line)
+        finally:
+            lines.put(None)
+
+    threading.Thread(target=pump, name="dxl-emulator control", daemon=True).start()
+    while stop is None or not stop.is_set():
+        try:
+            line = lines.get(timeout=0.2)
+        except queue.Empty:
+            continue
+        if line is None:
+            break
+        reply, done = control_command(emu, line)
+        print(json.dumps(reply), file=out, flush=True)
+        if done:
+            break
+    return 0
+
+
+def _int(word: str, what: str) -> int:
+    try:
+        return int(word, 0)
+    except ValueError:
+        raise ValueError(f"expected {what} as an integer, got {word!r}") from None
+
+
+def _float(word: str, what: str) -> float:
+    try:
+        return float(word)
+    except ValueError:
+        raise ValueError(f"expected {what} in seconds, got {word!r}") from None
+
+
+def _servo_or_all(word: str) -> int | None:
+    return None if word == "all" else _int(word, "a servo id (or all)")
+
+
+def _cmd_state(emu: Emulator, args: list[str]) -> dict[str, Any]:
+    return emu.snapshot()
+
+
+def _cmd_reboot(emu: Emulator, args: list[str]) -> None:
+    emu.reboot(_int(args[0], "ID"))
+
+
+def _cmd_power_cycle(emu: Emulator, args: list[str]) -> None:
+    after = _float(args[1], "AFTER_S") if len(args) > 1 else None
+    emu.power_cycle(_int(args[0], "ID"), after)
+
+
+def _cmd_delay(emu: Emulator, args: list[str]) -> None:
+    rest = args[1:]
+    deliver = "deliver" in rest
+    rest = [w for w in rest if w != "deliver"]
+    if len(rest) > 1:
+        raise ValueError(f"expected `delay SECONDS [ID] [deliver]`, got {' '.join(args)!r}")
+    servo_id = _servo_or_all(rest[0]) if rest else None
+    emu.delay_replies(_float(args[0], "SECONDS"), servo_id, deliver=deliver)
+
+
+def _cmd_adapter_latency(emu: Emulator, args: list[str]) -> None:
+    emu.set_adapter_latency(_float(args[0], "SECONDS"))
+
+
+def _cmd_duplicate(emu: Emulator, args: list[str]) -> None:
+    servo_id = _servo_or_all(args[0]) if args else None
+    emu.duplicate_replies(servo_id, _int(args[1], "EVERY") if len(args) > 1 else 1)
+
+
+def _cmd_corrupt(emu: Emulator, args: list[str]) -> None:
+    servo_id = _servo_or_all(args[0]) if args else None
+    emu.corrupt_replies(servo_id, _int(args[1], "EVERY") if len(args) > 1 else 1)
+
+
+def _cmd_drop(emu: Emulator, args: list[str]) -> None:
+    emu.drop_replies(_int(args[0], "ID"), _int(args[1], "AFTER") if len(args) > 1 else 0)
+
+
+def _cmd_hardware_error(emu: Emulator, args: list[str]) -> None:
+    what = args[1]
+    mask: int | str = what if what[:1].isalpha() else _int(what, "NAME_OR_MASK")
+    emu.inject_hardware_error(_int(args[0], "ID"), mask)
+
+
+def _cmd_clear(emu: Emulator, args: list[str]) -> None:
+    emu.clear_faults()
+
+
+#: Control commands: name -> (usage, least and most arguments, handler).
+_COMMANDS: dict[str, tuple[str, int, int, Callable[[Emulator, list[str]], Any]]] = {
+    "state": ("state", 0, 0, _cmd_state),
+    "reboot": ("reboot ID", 1, 1, _cmd_reboot),
+    "power-cycle": ("power-cycle ID [AFTER_S]", 1, 2, _cmd_power_cycle),
+    "delay": ("delay SECONDS [ID|all] [deliver]", 1, 3, _cmd_delay),
+    "adapter-latency": ("adapter-latency SECONDS", 1, 1, _cmd_adapter_latency),
+    "duplicate": ("duplicate [ID|all] [EVERY]", 0, 2, _cmd_duplicate),
+    "corrupt": ("corrupt [ID|all] [EVERY]", 0, 2, _cmd_corrupt),
+    "drop": ("drop ID [AFTER]", 1, 2, _cmd_drop),
+    "hardware-error": ("hardware-error ID NAME_OR_MASK", 2, 2, _cmd_hardware_error),
+    "clear": ("clear", 0, 0, _cmd_clear),
+    "quit": ("quit", 0, 0, lambda emu, args: None),
+}
+
+
+def control_command(emu: Emulator, line: str) -> tuple[dict[str, Any], bool]:
+    """Run one control line; returns (the JSON reply, whether to stop).
+
+    Replies: ``{"ok": true}``; for ``state`` also ``"t"`` (clock [s]), ``"servos"`` (by id at
+    start: ``id``, ``torque``, ``present``, ``goal``, ``hardware_error``, ``bus_watchdog``,
+    ``turn_offset``, ``status_return_level``, ``boots``, ``firmware``) and ``"stats"``
+    (:class:`Stats`); on a bad line ``{"ok": false, "error": "..."}``.
+    """
+    words = line.split()
+    if not words:
+        return {"ok": False, "error": f"empty line; expected one of: {', '.join(_COMMANDS)}"}, False
+    name, args = words[0], words[1:]
+    entry = _COMMANDS.get(name)
+    if entry is None:
+        valid = ", ".join(_COMMANDS)
+        return {"ok": False, "error": f"unknown command {name!r}; expected one of: {valid}"}, False
+    usage, least, most, handler = entry
+    if not least <= len(args) <= most:
+        return {"ok": False, "error": f"expected `{usage}`, got {line.strip()!r}"}, False
+    try:
+        result = handler(emu, args)
+    except (ValueError, KeyError) as error:
+        message = error.args[0] if error.args else repr(error)
+        return {"ok": False, "error": f"{name}: {message}"}, False
+    return {"ok": True, **(result or {})}, name == "quit"
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -4,6 +4,13 @@ Usage::
 
     servo = VirtualServo(1, control_table.model("XL430-W250"), plant, baud_index=3, now=0.0)
     servo.write(116, (3072).to_bytes(4, "little"), now=0.1)  # Goal Position: limits, EEPROM lock
+    servo.read(224, 6, now=0.2)                              # Indirect Data 1 ~ 6, resolved
+
+Frames: the plant's position [ticks] is the shaft's, continuous since the emulator started. The
+servo reads it as ``plant - turn_offset + Homing Offset``, ``turn_offset`` a multiple of 4096
+that a boot (outside Position Control Mode) or the Clear instruction sets so that the encoder
+part comes back within one turn, 0 ~ 4095: the servo forgot its turn count, the shaft did not
+move. Goal Position is mapped back the same way.
 
 The pty, framing and fault injection around it are :mod:`sim.emulator`'s; the choices where the
 e-Manual is silent are listed there.
@@ -24,9 +31,21 @@ from sim.protocol2 import (
 )
 from sim.servo_motion import Limits, Plant
 
-#: Bytes of the emulated address space; reads beyond it are Access Errors.
-TABLE_SIZE = 148
+#: Bytes of the emulated address space (up to Indirect Data 28 at 251); reads beyond it are
+#: Access Errors. Unused addresses inside it (e.g. 148 ~ 167) read 0 and refuse writes.
+TABLE_SIZE = ct.INDIRECT_DATA_BASE + ct.INDIRECT_COUNT
+#: Firmware Version(6) unless a ServoSpec says otherwise.
 FIRMWARE_VERSION = 48
+#: Oldest firmware with Bus Watchdog(98) (e-Manual, Bus Watchdog: "available from firmware v38";
+#: the XL330 page has no such note, so the X330 models always have it).
+WATCHDOG_MIN_FIRMWARE = 38
+#: Oldest firmware that knows Fast Sync Read / Fast Bulk Read (e-Manual Protocol 2.0, Fast Sync
+#: Read: "X430/540 Series (Fw v45 or above)", "X330 (Fw v46 or above)").
+FAST_READ_MIN_FIRMWARE = 45
+FAST_READ_MIN_FIRMWARE_X330 = 46
+_X330 = ("XL330", "XC330")
+_WATCHDOG_ADDRESS = 98
+_INDIRECT_DATA = range(ct.INDIRECT_DATA_BASE, ct.INDIRECT_DATA_BASE + ct.INDIRECT_COUNT)
 #: Discard a partial packet after this much silence [s] (a real servo's inter-byte timeout).
 INTER_BYTE_TIMEOUT = 0.05
 _POLL = 0.005
@@ -54,12 +73,16 @@ READ_INSTRUCTIONS = frozenset(
 @dataclass(frozen=True, slots=True)
 class ServoSpec:
     """A servo to emulate: ``id``, ``model`` name, initial ``position`` [ticks], ``voltage``:
-    its supply [V] (Present Input Voltage; default the model's nominal supply)."""
+    its supply [V] (Present Input Voltage; default the model's nominal supply), ``firmware``:
+    Firmware Version(6) (below 45 no Fast Sync/Bulk Read, below 38 no Bus Watchdog),
+    ``status_return_level``: the servo's Status Return Level(68) at power-on and after a boot."""
 
     id: int
     model: str = "XL430-W250"
     position: float = ct.CENTER_TICK
     voltage: float | None = None
+    firmware: int = FIRMWARE_VERSION
+    status_return_level: int = 2
 
 
 class RefusedError(Exception):
@@ -86,11 +109,29 @@ class VirtualServo:
         baud_index: int,
         now: float,
         voltage: float | None = None,
+        *,
+        firmware: int = FIRMWARE_VERSION,
+        status_return_level: int = 2,
     ) -> None:
+        if not 0 <= firmware <= 255:
+            raise ValueError(f"expected a firmware version 0 ~ 255, got {firmware}")
+        if status_return_level not in (0, 1, 2):
+            raise ValueError(f"expected a Status Return Level 0, 1 or 2, got {status_return_level}")
         self.key = key  # the plant's id for this servo (the ID register may change)
         self.spec = spec
         self.plant = plant
+        self.firmware = firmware
+        x330 = spec.name.startswith(_X330)
+        self.has_watchdog = x330 or firmware >= WATCHDOG_MIN_FIRMWARE
+        self.has_fast_read = firmware >= (
+            FAST_READ_MIN_FIRMWARE_X330 if x330 else FAST_READ_MIN_FIRMWARE
+        )
+        self._ram_defaults = {**spec.defaults, "Status_Return_Level": status_return_level}
         self.values: dict[str, int] = {}
+        #: Ticks subtracted from the plant's position (a multiple of 4096; see the module docs).
+        self.turn_offset = 0
+        #: Clock time before which the servo ignores the bus (still booting), see the emulator.
+        self.silent_until = -math.inf
         self._owner: list[str | None] = [None] * TABLE_SIZE
         for name, reg in spec.registers.items():
             for a in range(reg.address, reg.address + reg.size):
@@ -100,6 +141,8 @@ class VirtualServo:
         self.values["Baud_Rate"] = baud_index
         self.hardware_error = 0
         self.input_voltage = spec.nominal_voltage if voltage is None else voltage  # [V]
+        #: Boots since the emulator started (the power-on below not counted).
+        self.boots = -1
         self.boot(now)
 
     # -- state changes ---------------------------------------------------------------------------
@@ -110,14 +153,15 @@ class VirtualServo:
             if reg.eeprom:
                 self.values[name] = self.spec.defaults.get(name, 0)
         self.values["Model_Number"] = self.spec.model_number
-        self.values["Firmware_Version"] = FIRMWARE_VERSION
+        self.values["Firmware_Version"] = self.firmware
         self.values.update(kept)
 
     def boot(self, now: float) -> None:
-        """Power-on / reboot: RAM to defaults, errors cleared, goal = present position."""
+        """Power-on / reboot: RAM to defaults (Indirect Addresses too), errors cleared, the turn
+        count forgotten outside Position Control Mode, goal = present position."""
         for name, reg in self.spec.registers.items():
             if not reg.eeprom:
-                self.values[name] = self.spec.defaults.get(name, 0)
+                self.values[name] = self._ram_defaults.get(name, 0)
         self.hardware_error = 0
         self.temperature = 32  # [°C]
         self.watchdog_tripped = False
@@ -125,10 +169,21 @@ class VirtualServo:
         self.boot_time = now
         self.last_rx = now
         self.plant.set_torque(self.key, False)
+        if self.values["Operating_Mode"] != OperatingMode.POSITION:
+            # e-Manual, Present Position: reset "to an absolute position value within one full
+            # rotation" at power-on or Reboot. Position Control Mode keeps the plant's count as
+            # before (the single-turn reading is not emulated there).
+            self._forget_turns()
         self.refresh()
         self.values["Goal_Position"] = self.values["Present_Position"]
+        self.boots += 1
         if self.values["Startup_Configuration"] & 0x01:
             self._torque(True)
+
+    def _forget_turns(self) -> None:
+        """Choose ``turn_offset`` so that the plant's position minus it is within 0 ~ 4095."""
+        pos, _ = self.plant.present(self.key)
+        self.turn_offset = math.floor(round(pos) / ct.TICKS_PER_REV) * ct.TICKS_PER_REV
 
     def raise_error(self, mask: int) -> None:
         """Latch Hardware Error Status bits; a Shutdown bit switches torque off."""
@@ -150,8 +205,10 @@ class VirtualServo:
     def watchdog_deadline(self) -> float | None:
         """Clock time at which the watchdog trips if nothing arrives, or None if disarmed."""
         wd = self.values["Bus_Watchdog"]
-        if wd <= 0 or self.watchdog_tripped or not self.values["Torque_Enable"]:
+        if not self.has_watchdog or wd <= 0 or self.watchdog_tripped:
             return None
+        if not self.values["Torque_Enable"]:
+            return None  # the watchdog runs only while torque is on
         return self.last_rx + wd * ct.WATCHDOG_UNIT_S
 
     def _torque(self, on: bool) -> None:
@@ -170,7 +227,7 @@ class VirtualServo:
         return min(no_load, ct.velocity_to_ticks_s(limit)) if limit > 0 else no_load
 
     def _command_position(self) -> None:
-        goal = self.values["Goal_Position"] - self.values["Homing_Offset"]
+        goal = self.values["Goal_Position"] - self.values["Homing_Offset"] + self.turn_offset
         pos, _ = self.plant.present(self.key)
         cap = self._max_speed()
         pv, pa = self.values["Profile_Velocity"], self.values["Profile_Acceleration"]
@@ -202,7 +259,7 @@ class VirtualServo:
         """Recompute the read-only RAM items from the plant (``advance`` already called)."""
         v = self.values
         pos, vel = self.plant.present(self.key)
-        present = round(pos) + v["Homing_Offset"]
+        present = round(pos) - self.turn_offset + v["Homing_Offset"]
         vel_units = round(vel / ct.velocity_to_ticks_s(1))
         v["Present_Position"] = present
         v["Present_Velocity"] = vel_units
@@ -233,15 +290,25 @@ class VirtualServo:
             v["Realtime_Tick"] = int((now - self.boot_time) * 1000) % 32768
 
     def image(self) -> bytes:
-        """The whole address space as the servo would send it (unused bytes read 0)."""
-        out = bytearray(TABLE_SIZE)
+        """The whole address space as the servo would send it (unused bytes read 0): Indirect
+        Data n is the byte at Indirect Address n, all taken from one snapshot of the table."""
+        raw = bytearray(TABLE_SIZE)
         for name, reg in self.spec.registers.items():
-            out[reg.address : reg.address + reg.size] = to_raw(self.values[name], reg.size)
+            raw[reg.address : reg.address + reg.size] = to_raw(self.values[name], reg.size)
+        out = bytearray(raw)
+        for n, a in enumerate(_INDIRECT_DATA, start=1):
+            target = self.values[f"Indirect_Address_{n}"]
+            # A target inside Indirect Data reads that item's own byte (the initial map makes
+            # each Indirect Data a plain byte); targets this table does not hold read 0.
+            out[a] = raw[target] if target < TABLE_SIZE else 0
         return bytes(out)
 
     def read(self, address: int, length: int, now: float) -> bytes:
-        """Raw bytes at ``address`` (``length`` of them); Access Error past the table."""
+        """Raw bytes at ``address`` (``length`` of them); Access Error past the table, or over
+        Bus Watchdog(98) on firmware without it."""
         if length <= 0 or address + length > TABLE_SIZE:
+            raise RefusedError(ErrorCode.ACCESS)
+        if not self.has_watchdog and address <= _WATCHDOG_ADDRESS < address + length:
             raise RefusedError(ErrorCode.ACCESS)
         self.refresh(now)
         return self.image()[address : address + length]
@@ -266,13 +333,52 @@ class VirtualServo:
             a += reg.size
         return out
 
+    def _through_indirect(self, items: Sequence[tuple[str, int]]) -> list[tuple[str, int]]:
+        """Replace Indirect Data items by the registers their Indirect Addresses name.
+
+        A target byte inside Indirect Data stays a plain byte there. Bytes of a multi-byte
+        register must all arrive in the same write (in any Indirect Data order), else Data
+        Length Error, as a direct partial write; a target no register holds is an Access Error.
+        """
+        out: list[tuple[str, int] | str] = []
+        parts: dict[str, dict[int, int]] = {}
+        for name, value in items:
+            if not name.startswith("Indirect_Data_"):
+                out.append((name, value))
+                continue
+            target = self.values[f"Indirect_Address_{name.removeprefix('Indirect_Data_')}"]
+            if target in _INDIRECT_DATA:
+                out.append((f"Indirect_Data_{target - ct.INDIRECT_DATA_BASE + 1}", value))
+                continue
+            owner = self._owner[target] if target < TABLE_SIZE else None
+            if owner is None:
+                raise RefusedError(ErrorCode.ACCESS)
+            if owner not in parts:
+                parts[owner] = {}
+                out.append(owner)  # placeholder: the register, in the packet's order
+            parts[owner][target] = value
+        result = []
+        for item in out:
+            if isinstance(item, tuple):
+                result.append(item)
+                continue
+            reg = self.spec.registers[item]
+            got = parts[item]
+            if sorted(got) != list(range(reg.address, reg.address + reg.size)):
+                raise RefusedError(ErrorCode.DATA_LENGTH)
+            raw = bytes(got[a] for a in range(reg.address, reg.address + reg.size))
+            result.append((item, from_raw(raw, reg.signed)))
+        return result
+
     def check_write(self, address: int, data: bytes) -> list[tuple[str, int]]:
         """Validate a write; returns the (name, value) pairs or raises RefusedError."""
-        items = self._decode(address, data)
+        items = self._through_indirect(self._decode(address, data))
         v = self.values
         staged = dict(v)
         for name, value in items:
             reg = self.spec.registers[name]
+            if name == "Bus_Watchdog" and not self.has_watchdog:
+                raise RefusedError(ErrorCode.ACCESS)
             if reg.access != "RW":
                 raise RefusedError(ErrorCode.ACCESS)
             if reg.eeprom and v["Torque_Enable"]:
@@ -341,13 +447,15 @@ class VirtualServo:
         self.boot(now)
 
     def clear_multi_turn(self) -> None:
+        """The Clear instruction: forget the turn count as a boot does (Present Position back
+        within one turn plus Homing Offset); Goal Position moves with it, so nothing moves."""
         _, vel = self.plant.present(self.key)
         if vel != 0.0:
             raise RefusedError(ErrorCode.RESULT_FAIL)  # "only when DYNAMIXEL is stopped"
-        # The plant keeps its own position; express the reset through the homing frame.
-        pos, _ = self.plant.present(self.key)
-        turns = math.floor((round(pos) + self.values["Homing_Offset"]) / ct.TICKS_PER_REV)
-        self.values["Homing_Offset"] -= turns * ct.TICKS_PER_REV
+        before = self.turn_offset
+        self._forget_turns()
+        self.values["Goal_Position"] -= self.turn_offset - before
+        self.refresh()
 
     def status_error(self, code: int = 0) -> int:
         return code | (ALERT if self.hardware_error else 0)
