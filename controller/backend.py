@@ -21,6 +21,7 @@ deadline and counts late ticks instead of catching up in a burst.
 
 from __future__ import annotations
 
+from contextlib import AbstractContextManager
 from dataclasses import dataclass
 from types import TracebackType
 from typing import Protocol, Self, runtime_checkable
@@ -60,7 +61,7 @@ class JointState:
 @runtime_checkable
 class Backend(Protocol):
     """A three-joint gimbal the control loop can drive. Implementations: ``sim.mujoco_backend``
-    (MuJoCo model) and ``controller.dynamixel`` (Dynamixel bus)."""
+    (MuJoCo model) and ``controller.dynamixel.backend`` (Dynamixel bus)."""
 
     #: Short name for logs and messages ("sim", "dynamixel").
     name: str
@@ -104,6 +105,11 @@ class Backend(Protocol):
     @property
     def late_ticks(self) -> int:
         """Ticks that started after their deadline (always 0 in simulated time)."""
+        ...
+
+    def keep_alive(self) -> AbstractContextManager[None]:
+        """A context for a pause in which a command waits for a person with torque on: the
+        hardware keeps its Bus Watchdog fed (and still checks torque and errors)."""
         ...
 
     @property

@@ -48,7 +48,7 @@ def _dynamixel(
     **options: Any,
 ) -> Backend:
     """The Dynamixel bus; ``port``/``baudrate`` override ``[dynamixel]`` (``--port``/``--baud``)."""
-    from controller.dynamixel import DynamixelBackend
+    from controller.dynamixel.backend import DynamixelBackend
 
     return DynamixelBackend(cfg, period, port=port, baudrate=baudrate, **options)
 

@@ -37,3 +37,31 @@ class BusTimeoutError(CommunicationError):
 
 class HardwareFaultError(GimbalError):
     """A servo reported a hardware error (overload, overheating, voltage, ...)."""
+
+
+class TrackingError(GimbalError):
+    """A joint strayed past ``[control] max_tracking_error_deg`` from the plan during a run (a
+    blocked ring, a stalled or rebooted servo, one without torque): names the joint, its measured
+    and planned angles [°], the limit [°] and the time into the run [s], also as attributes."""
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        joint: str,
+        t: float,
+        measured_deg: float,
+        planned_deg: float,
+        limit_deg: float,
+    ) -> None:
+        super().__init__(message)
+        self.joint = joint
+        self.t = t
+        self.measured_deg = measured_deg
+        self.planned_deg = planned_deg
+        self.limit_deg = limit_deg
+
+
+class UnsafeGoalError(GimbalError):
+    """A goal farther from a joint's last trusted position than any planned goal can be: refused
+    before it reaches the servo (names the servo, the goal and the bound)."""

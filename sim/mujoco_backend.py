@@ -23,8 +23,9 @@ Extended Position Control Mode (multi-turn), with no position limits.
 
 from __future__ import annotations
 
+import contextlib
 import math
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from types import TracebackType
 from typing import Self
 
@@ -192,6 +193,11 @@ class MujocoBackend:
     def torque_enabled(self) -> bool:
         """Whether the servos hold their goals."""
         return not (self.model.opt.disableactuator >> SERVO_GROUP) & 1
+
+    @contextlib.contextmanager
+    def keep_alive(self) -> Iterator[None]:
+        """Nothing to keep alive: simulated time stands still while a person answers."""
+        yield
 
     # ------------------------------------------------------------------------------- lifecycle
 

@@ -52,6 +52,16 @@ def _patient_watchdog(request, monkeypatch):
     trips it, and the backend then rightly stops the run. Tests that are not about the
     watchdog arm it at 0.5 s; those that are (marked ``watchdog``) keep the product's default."""
     if request.node.get_closest_marker("watchdog") is None:
-        import controller.dynamixel as dxl
+        import controller.dynamixel.backend as dxl
 
         monkeypatch.setattr(dxl, "DEFAULT_WATCHDOG_S", 0.5)
+
+
+# --- the saved turn counts (controller.dynamixel.turns) ---------------------------------------
+
+
+@pytest.fixture(autouse=True)
+def _own_state_folder(tmp_path_factory, monkeypatch):
+    """Each test keeps its multi-turn positions in a folder of its own: one test's gimbal must
+    not look like another's, turned while unpowered."""
+    monkeypatch.setenv("XDG_STATE_HOME", str(tmp_path_factory.mktemp("state")))

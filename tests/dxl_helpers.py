@@ -19,6 +19,9 @@ GIMBAL_TOML = ROOT / "config" / "gimbal.toml"
 ADDR_GOAL_POSITION = 116
 ADDR_TORQUE_ENABLE = 64
 ADDR_HARDWARE_ERROR = 70
+#: The tick's Sync Read of Indirect Data (Torque Enable, Hardware Error Status, ..., Present
+#: Position mapped there by the backend) carries Hardware Error Status too.
+ADDR_INDIRECT_DATA = 224
 
 #: A short tour (about 2.7 s): a 60° yaw and back, so faults injected mid-run hit a moving gimbal.
 SHORT_TOUR = """
@@ -37,7 +40,8 @@ hold = 0.1
 @dataclass(frozen=True)
 class Event:
     """One thing seen on the bus. ``kind``: "goal" (a Goal Position reaching a servo), "write"
-    (any other unicast write), "hw_read" (a group read of Hardware Error Status), "fault" (a
+    (any other unicast write), "hw_read" (a group read that carries Hardware Error Status: of it
+alone, or the tick's read of Indirect Data), "fault" (a
     reply dropped, corrupted or delayed by injection)."""
 
     kind: str
@@ -104,7 +108,7 @@ class RecordingEmulator(Emulator):
         elif (
             inst in (Instruction.SYNC_READ, Instruction.FAST_SYNC_READ)
             and len(p) >= 4
-            and (p[0] | p[1] << 8) == ADDR_HARDWARE_ERROR
+            and (p[0] | p[1] << 8) in (ADDR_HARDWARE_ERROR, ADDR_INDIRECT_DATA)
         ):
             for dxl_id in p[4:]:
                 self._event("hw_read", dxl_id, ADDR_HARDWARE_ERROR)

@@ -66,7 +66,7 @@ def _dxl_over_emulator(initial: tuple[float, float, float]) -> Iterator[Backend]
     """The real Dynamixel backend, through the real SDK over a pty, to emulated XL430s whose
     motion follows their profile (the default plant) on the real clock."""
     from controller.config import load_config
-    from controller.dynamixel import DynamixelBackend
+    from controller.dynamixel.backend import DynamixelBackend
     from sim.emulator import Emulator, ServoSpec
 
     ticks = [round(2048 + a * 4096 / (2 * math.pi)) for a in initial]
@@ -108,12 +108,26 @@ def _on_tick_grid(x: np.ndarray) -> bool:
     return bool(np.all(np.abs(x / TICK - np.round(x / TICK)) < 1e-9))
 
 
+#: The largest goal step a contract test writes per tick [rad] (1.15°: 115°/s at 100 Hz), as a
+#: planned motion would: the Dynamixel backend refuses a goal farther from the present position
+#: than a planned one can be.
+STEP = 0.02
+
+
+def _approach(b: Backend, goal: np.ndarray, ticks: int) -> None:
+    """Write goals toward ``goal`` at most STEP apart, one a tick, for ``ticks`` ticks (the
+    last ones hold ``goal``)."""
+    cmd = _position(b)
+    for _ in range(ticks):
+        cmd = cmd + np.clip(goal - cmd, -STEP, STEP)
+        b.write_goal(tuple(cmd))  # type: ignore[arg-type]
+        b.tick()
+
+
 def _torque_on(b: Backend) -> bool:
     """Whether the servos hold, judged from behaviour: a goal 0.3 rad away is approached."""
     before = _position(b)
-    b.write_goal(tuple(before + 0.3))  # type: ignore[arg-type]
-    for _ in range(20):
-        b.tick()
+    _approach(b, before + 0.3, 20)
     return bool(np.any(np.abs(_position(b) - before) > 10 * TICK))
 
 
@@ -143,8 +157,10 @@ def test_backend_entering_leaves_torque_off_and_the_joints_in_place(backend: Bac
 def test_backend_read_gives_three_finite_quantised_positions(backend: Backend) -> None:
     with backend as b:
         b.enable_torque()
-        b.write_goal((0.6, 0.1, 0.5))
+        cmd = _position(b)
         for _ in range(30):
+            cmd = cmd + np.clip(np.array([0.6, 0.1, 0.5]) - cmd, -STEP, STEP)
+            b.write_goal(tuple(cmd))  # type: ignore[arg-type]
             b.tick()
             s = b.read()
             assert isinstance(s, JointState)
@@ -180,9 +196,7 @@ def test_backend_reentering_leaves_the_joints_where_they_are(backend: Backend) -
     """Protocol: ``__enter__`` leaves "the joints where they are" (a reconnect moves nothing)."""
     with backend as b:
         b.enable_torque()
-        for _ in range(100):
-            b.write_goal((0.9, 0.2, -0.3))
-            b.tick()
+        _approach(b, np.array([0.9, 0.2, -0.3]), 100)
         left_at = _position(b)
     assert np.abs(left_at - (0.9, 0.2, -0.3)).max() < 0.01  # it did move away from START
     with backend as b:
@@ -200,16 +214,12 @@ def test_backend_write_goal_reaches_the_goal_within_the_dead_band(
     with backend as b:
         start = _position(b)
         b.enable_torque()
-        b.write_goal(tuple(goal))  # type: ignore[arg-type]
-        b.tick()
-        b.tick()
+        _approach(b, goal, 5)
         early = _position(b)
         # Every joint moves toward its goal from the first ticks on ...
         assert np.all(np.abs(goal - early) < np.abs(goal - start) - 2 * TICK)
-        # ... and comes to rest within the friction dead band (2 s: a 1 rad move takes < 0.5 s).
-        for _ in range(round(2.0 / b.period)):
-            b.write_goal(tuple(goal))  # type: ignore[arg-type]
-            b.tick()
+        # ... and comes to rest within the friction dead band (2 s after the ramp's ~0.5 s).
+        _approach(b, goal, round(2.5 / b.period))
         error = np.abs(_position(b) - goal)
         assert error.max() <= case.dead_band, (
             f"rest error {np.degrees(error).round(3).tolist()}° > dead band "

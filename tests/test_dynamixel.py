@@ -14,7 +14,8 @@ import pytest
 
 from controller import control_table as ct
 from controller.config import load_config
-from controller.dynamixel import DynamixelBackend, ServoJoint, reboot, scan
+from controller.dynamixel.backend import DynamixelBackend, ServoJoint
+from controller.dynamixel.tools import reboot, scan
 from controller.errors import CommunicationError, ConfigError, HardwareFaultError
 from controller.gimbal import Gimbal
 from controller.scalar import angle
@@ -270,11 +271,34 @@ def test_extended_mode_multi_turn_goal_reaches_the_servo(emu):
         b.enable_torque()
         start = b.read().position
         target = (math.radians(-300), start[1], start[2])
-        b.write_goal(target)
-        for _ in range(150):  # 1.5 s: the servo turns at most ~360°/s
+        steps = 400  # 4 s at 100 Hz: a ramp at ~80°/s, below the joint's 120°/s
+        for k in range(1, steps + 41):
+            s = min(1.0, k / steps)
             b.tick()
+            b.read()
+            b.write_goal((start[0] + s * (target[0] - start[0]), start[1], start[2]))
         assert b.read().position[0] == pytest.approx(target[0], abs=2 * math.pi / 4096)
     assert emu.value(1, "Present_Position") < 0
+
+
+def test_a_goal_far_from_the_trusted_position_is_refused_and_not_sent(tmp_path):
+    from controller.errors import UnsafeGoalError
+    from tests.dxl_helpers import RecordingEmulator
+
+    cfg = load_config(GIMBAL_TOML)
+    with RecordingEmulator() as emu, DynamixelBackend(cfg, 0.01, port=emu.port) as b:
+        b.enable_torque()
+        start = b.read().position
+        sent = len(emu.events("goal", 1))
+        with pytest.raises(UnsafeGoalError, match=r"servo 1 \(outer\): goal -300.0° is .* "
+                           r"nothing was sent"):
+            b.write_goal((math.radians(-300), start[1], start[2]))
+        emu.settle()
+        assert len(emu.events("goal", 1)) == sent
+        # A planned step (one period at the joint's speed limit) passes.
+        b.write_goal((start[0] + 0.01 * cfg.joints[0].max_velocity, start[1], start[2]))
+        emu.settle()
+        assert len(emu.events("goal", 1)) == sent + 1
 
 
 # --- a real gimbal -----------------------------------------------------------------------------
@@ -321,7 +345,7 @@ def test_tour_through_the_bus_drives_the_mujoco_gimbal(tmp_path):
 def test_read_in_flight_is_taken_by_the_next_sync_read(emu, fast):
     """tick() sends the next Sync Read at once and read() takes its replies: one instruction
     on the bus, not two, and the values are the servos' present positions."""
-    from controller.dynamixel import Bus
+    from controller.dynamixel.bus import Bus
 
     bus = Bus(emu.port, 1_000_000)
     bus.open()
@@ -343,7 +367,7 @@ def test_read_in_flight_is_dropped_before_any_other_transaction(emu, fast):
     """Another transaction first takes and drops the replies of a read in flight: its own
     answer is its own (not a stale status packet), and the SDK's port is not left busy."""
     from controller import control_table as ct
-    from controller.dynamixel import Bus
+    from controller.dynamixel.bus import Bus
 
     bus = Bus(emu.port, 1_000_000)
     bus.open()
@@ -392,11 +416,11 @@ def test_supply_voltage_is_read_at_connect_and_sets_the_goal_lead(tmp_path):
     assert outcome.result.status == "ok"
 
 
-def test_a_stray_status_packet_in_a_fast_sync_read_is_a_corrupt_reply(emu):
+def test_a_stray_status_packet_in_a_fast_sync_read_is_dropped(emu):
     """A servo's late status packet on the line where the Fast Sync Read's reply should come
-    makes dynamixel-sdk 4.1 raise IndexError inside fastSyncRead. The bus takes it for the
-    corrupt reply it is: counted, retried (as a plain Sync Read), and the values are right."""
-    from controller.dynamixel import Bus
+    (dynamixel-sdk 4.1's fastSyncRead raises IndexError on it). The bus matches replies itself:
+    the stray is dropped and counted, the real reply taken, no retry."""
+    from controller.dynamixel.bus import Bus
     from sim.protocol2 import status_packet
 
     bus = Bus(emu.port, 1_000_000)
@@ -405,6 +429,6 @@ def test_a_stray_status_packet_in_a_fast_sync_read_is_a_corrupt_reply(emu):
         emu.inject_noise(status_packet(2, 0, (2048).to_bytes(4, "little")))
         values, _ = bus.sync_read(IDS, {i: f"servo {i}" for i in IDS}, 132, 4, "Present Position")
         assert values == {i: emu.value(i, "Present_Position") for i in IDS}
-        assert bus.stats.corrupt == 1 and bus.stats.fast_fallbacks == 1
+        assert bus.stats.strays == 1 and bus.stats.retries == bus.stats.fast_fallbacks == 0
     finally:
         bus.close()

@@ -14,8 +14,8 @@ from pathlib import Path
 
 import pytest
 
-from controller import bus_tools
 from controller.cli import main
+from controller.dynamixel import serial_port
 from tests.dxl_helpers import GIMBAL_TOML, RecordingEmulator, short_tour
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -42,10 +42,10 @@ def test_doctor_on_a_missing_port_says_so(capsys):
 def test_latency_timer_is_read_from_sysfs_and_the_fix_named(tmp_path):
     (tmp_path / "ttyUSB0").mkdir()
     (tmp_path / "ttyUSB0" / "latency_timer").write_text("16\n")
-    assert bus_tools.latency_timer("/dev/ttyUSB0", tmp_path) == 16
-    fix = bus_tools.latency_fix("/dev/ttyUSB0", tmp_path)
+    assert serial_port.latency_timer("/dev/ttyUSB0", tmp_path) == 16
+    fix = serial_port.latency_fix("/dev/ttyUSB0", tmp_path)
     assert fix == f"echo 1 | sudo tee {tmp_path}/ttyUSB0/latency_timer"
-    assert bus_tools.latency_timer("/dev/ttyUSB7", tmp_path) is None
+    assert serial_port.latency_timer("/dev/ttyUSB7", tmp_path) is None
 
 
 def test_reboot_clears_a_latched_error(capsys):

@@ -162,7 +162,7 @@ def test_a_slow_loop_does_not_trip_the_watchdog(emu, tmp_path):
     """At 5 Hz the host is silent 200 ms between ticks: the watchdog is armed at 2.5 periods
     (500 ms) instead of the 100 ms default, so a healthy slow run is not mistaken for a stall."""
     from controller.config import load_config
-    from controller.dynamixel import DynamixelBackend
+    from controller.dynamixel.backend import DynamixelBackend
     from controller.session import run_tour
 
     assert DynamixelBackend(load_config(GIMBAL_TOML), 0.2, port=emu.port).watchdog_units == 25

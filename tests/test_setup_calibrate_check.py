@@ -25,13 +25,13 @@ import pytest
 
 from controller import control_table as ct
 from controller import quaternion as qmath
-from controller.calibration import calibrate_joint, edit_config_text
 from controller.cli import main
 from controller.config import load_config, parse_config
-from controller.convention_check import Seen, Step, check_conventions
-from controller.dynamixel import DynamixelBackend, scan
+from controller.dynamixel.backend import DynamixelBackend
+from controller.dynamixel.calibration import calibrate_joint, edit_config_text
+from controller.dynamixel.convention_check import Seen, Step, check_conventions
+from controller.dynamixel.tools import find_lone_servo, scan
 from controller.errors import BusTimeoutError, ConfigError
-from controller.setup_tools import find_lone_servo
 from sim.emulator import Emulator, ProfilePlant, ServoSpec, VirtualServo
 from sim.mujoco_plant import MujocoPlant, servo_specs
 from tests.dxl_helpers import GIMBAL_TOML, config_with

@@ -35,7 +35,9 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from controller.config import load_config
-from controller.dynamixel import REAL_SDK, DynamixelBackend
+from controller.dynamixel.backend import DynamixelBackend
+from controller.dynamixel.bus import REAL_SDK
+from controller.dynamixel.turns import TurnStore
 from controller.loop import execute
 from controller.planner import plan
 from controller.runlog import RunLog
@@ -95,8 +97,11 @@ def bare_loop(port: str, baudrate: int, fast: bool, cycles: int) -> float:
         handle.closePort()
 
 
-def full_loop(port: str, baudrate: int, fast: bool, yaw_deg: float) -> tuple[float, int]:
-    """Ticks per second of the whole control loop on a yaw of ``yaw_deg``; (rate, ticks)."""
+def full_loop(
+    port: str, baudrate: int, fast: bool, yaw_deg: float, turns: TurnStore
+) -> tuple[float, int]:
+    """Ticks per second of the whole control loop on a yaw of ``yaw_deg``; (rate, ticks).
+    ``turns``: the emulated gimbal's own saved turn counts (each emulator is a new gimbal)."""
     cfg = load_config()
     period = 1.0 / 4000  # never sleeps: the bus sets the pace
     backend = DynamixelBackend(
@@ -107,6 +112,7 @@ def full_loop(port: str, baudrate: int, fast: bool, yaw_deg: float) -> tuple[flo
         fast_read=fast,
         watchdog_s=0.5,
         return_delay_zero=True,
+        turns=turns,
     )
     # As fast as the limits allow, in loop time at 4 kHz; at ~1 kHz it takes ~4x longer.
     half = math.radians(yaw_deg) / 2
@@ -170,17 +176,18 @@ def main(quick: bool = False, out: TextIO | None = None) -> dict[str, Any]:
     print(header, file=out)
     for baud in (1_000_000, 4_000_000):
         for fast in (False, True):
-            with emulator(baud) as port:
+            with emulator(baud) as port, tempfile.TemporaryDirectory() as state:
+                turns = TurnStore(Path(state) / "turns.json")
                 # Set Return Delay Time 0 (EEPROM) and the modes once, through the backend.
-                with DynamixelBackend(
-                    load_config(), 0.01, port=port, baudrate=baud, return_delay_zero=True
-                ):
+                with DynamixelBackend(load_config(), 0.01, port=port, baudrate=baud,
+                                      return_delay_zero=True, turns=turns):  # fmt: skip
                     pass
                 bares, fulls = [], []
                 for k in range(repeats):
                     bares.append(bare_loop(port, baud, fast, cycles))
                     # There and back: each run starts where the last one ended.
-                    fulls.append(full_loop(port, baud, fast, yaw if k % 2 == 0 else 0.0)[0])
+                    yaw_k = yaw if k % 2 == 0 else 0.0
+                    fulls.append(full_loop(port, baud, fast, yaw_k, turns)[0])
                 bare, full = max(bares), max(fulls)
             limit = limit_hz(baud, fast)
             host_ms = (1 / full - 1 / bare) * 1e3

@@ -62,14 +62,24 @@ def wanted_joints(cfg: object, names: list[str] | None) -> list[str]:
 
 
 def bus_options(args: argparse.Namespace) -> dict[str, object]:
-    """``--port``/``--baud`` as backend options; refused for backends without a bus."""
+    """``--port``/``--baud`` as backend options (refused for backends without a bus), and the
+    bus backend's notices printed as they come."""
+    options: dict[str, object] = {}
+    if args.backend == "dynamixel":
+        options["notify"] = notice
     if args.port is None and args.baud is None:
-        return {}
+        return options
     if args.backend != "dynamixel":
         raise ValueError(
             f"--port/--baud: expected --backend dynamixel, got --backend {args.backend}"
         )
-    return {"port": args.port, "baudrate": args.baud}
+    return {**options, "port": args.port, "baudrate": args.baud}
+
+
+def notice(text: str) -> None:
+    """A one-line notice for the person at the gimbal, part of the command's report (stderr
+    holds only the one line of an error)."""
+    print(f"note: {text}", flush=True)
 
 
 def add_web_arguments(parser: argparse.ArgumentParser) -> None:

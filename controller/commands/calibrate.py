@@ -9,8 +9,8 @@ Usage::
 With torque off (the rings turn freely: support the payload), for each joint: put its ring at
 its zero pose and press Enter (the present ticks are read), then turn it by hand about 30° in its
 positive direction (right-hand rule about the joint's axis) and press Enter. The command computes
-``sign`` and ``offset_deg`` (see :mod:`controller.calibration`), shows the config change as a
-diff, and writes it, keeping every comment, unless ``--dry-run``. Then run ``gimbal check``.
+``sign`` and ``offset_deg`` (see :mod:`controller.dynamixel.calibration`), shows the config change
+as a diff, and writes it, keeping every comment, unless ``--dry-run``. Then run ``gimbal check``.
 """
 
 from __future__ import annotations
@@ -42,14 +42,14 @@ def register(sub: argparse._SubParsersAction) -> None:
 def handle(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from controller.calibration import (
+    from controller.config import load_config
+    from controller.dynamixel.calibration import (
         ServoReader,
         axis_words,
         calibrate_joint,
         diff,
         edit_config_text,
     )
-    from controller.config import load_config
 
     cfg = load_config(args.config)
     wanted = wanted_joints(cfg, args.joint)

@@ -1,5 +1,5 @@
 """``gimbal check``: move each joint a little and confirm it turns about the expected axis, the
-expected way (the convention self-test; see :mod:`controller.convention_check`).
+expected way (the convention self-test; see :mod:`controller.dynamixel.convention_check`).
 
 Usage::
 
@@ -25,7 +25,7 @@ from controller.commands import add_bus_arguments
 from controller.config import DEFAULT_CONFIG
 
 if TYPE_CHECKING:
-    from controller.convention_check import JointCheck, Seen, Step
+    from controller.dynamixel.convention_check import JointCheck, Seen, Step
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -57,7 +57,7 @@ class PersonObserver:
         )
 
     def saw(self, step: Step) -> Seen:
-        from controller.convention_check import Seen
+        from controller.dynamixel.convention_check import Seen
 
         while True:
             answer = input(
@@ -71,7 +71,7 @@ class PersonObserver:
 
 def _words(step: Step) -> str:
     """Which way the move turns, in words (the axis flipped for a negative move)."""
-    from controller.calibration import axis_words
+    from controller.dynamixel.calibration import axis_words
 
     return axis_words([c if step.angle > 0 else -c for c in step.axis_world])
 
@@ -88,8 +88,8 @@ def _seen(r: JointCheck) -> str:
 
 def handle(args: argparse.Namespace) -> int:
     from controller.config import load_config
-    from controller.convention_check import check_conventions
-    from controller.dynamixel import DynamixelBackend
+    from controller.dynamixel.backend import DynamixelBackend
+    from controller.dynamixel.convention_check import check_conventions
 
     cfg = load_config(args.config)
     observer = None if args.yes else PersonObserver()

@@ -44,18 +44,18 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def handle(args: argparse.Namespace) -> int:
-    from controller import bus_tools
     from controller.config import load_config
-    from controller.dynamixel import scan
+    from controller.dynamixel import serial_port
+    from controller.dynamixel.tools import scan
 
     cfg = load_config(args.config)
     port = args.port or cfg.dynamixel.port
     problems = 0
-    ports = bus_tools.serial_ports()
+    ports = serial_port.serial_ports()
     print("serial ports:" if ports else "serial ports: none found (is the USB adapter plugged in?)")
     for p in ports:
         print(f"  {p.device}  {p.description}  {p.hwid}")
-    access = bus_tools.port_access(port)
+    access = serial_port.port_access(port)
     if not access.exists:
         print(f"{port}: does not exist; plug the adapter in, or pass --port (see the list above)")
         return 1
@@ -67,14 +67,22 @@ def handle(args: argparse.Namespace) -> int:
         )
         return 1
     print(f"{port}: readable and writable")
-    latency = bus_tools.latency_timer(port)
+    latency = serial_port.latency_timer(port)
     if latency is None:
         print(f"{port}: no FTDI latency timer (not an FTDI adapter, or a pty)")
-    elif latency > bus_tools.LATENCY_WARN_MS:
+    elif latency > serial_port.LATE_REPLY_MS:
+        problems += 1
+        print(
+            f"{port}: WARNING latency timer {latency} ms: replies will come late, after the "
+            f"SDK's usual {serial_port.LATE_REPLY_MS} ms assumption (the bus waits "
+            f"{2 * latency + 2} ms for each), and the loop is capped near "
+            f"{1000 / (2 * latency):.0f} Hz; set it to 1 ms: `{serial_port.latency_fix(port)}`"
+        )
+    elif latency > serial_port.LATENCY_WARN_MS:
         problems += 1
         print(
             f"{port}: WARNING latency timer {latency} ms caps the loop near "
-            f"{1000 / (2 * latency):.0f} Hz; set it to 1 ms: `{bus_tools.latency_fix(port)}`"
+            f"{1000 / (2 * latency):.0f} Hz; set it to 1 ms: `{serial_port.latency_fix(port)}`"
         )
     else:
         print(f"{port}: latency timer {latency} ms")

@@ -33,7 +33,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def handle(args: argparse.Namespace) -> int:
     from controller.config import load_config
-    from controller.dynamixel import reboot
+    from controller.dynamixel.tools import reboot
 
     if not 0 <= args.id <= 252:
         raise ValueError(f"ID: expected a servo id 0 to 252, got {args.id}")

@@ -53,7 +53,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def handle(args: argparse.Namespace) -> int:
     from controller.config import load_config
-    from controller.setup_tools import ALL_BAUDS, find_lone_servo, scan_bauds, setup_servo
+    from controller.dynamixel.tools import ALL_BAUDS, find_lone_servo, scan_bauds, setup_servo
 
     cfg = load_config(args.config)
     port = args.port or cfg.dynamixel.port

@@ -1,182 +1,99 @@
-"""The Dynamixel bus backend (X series, Protocol 2.0): the only module that imports dynamixel_sdk.
+"""Three X-series servos on one Protocol 2.0 bus as a :class:`controller.backend.Backend`.
 
 Usage::
 
     from controller.config import load_config
-    from controller.dynamixel import DynamixelBackend
+    from controller.dynamixel.backend import DynamixelBackend
 
     cfg = load_config("config/gimbal.toml")
     with DynamixelBackend(cfg, period=0.01, port="/dev/ttyUSB0") as bus:   # ping, check, set up
         start = bus.read().position          # [rad], outer to inner; torque still as found
         bus.enable_torque()                  # goal := present position, torque on, watchdog armed
         while ...:
+            bus.tick()                       # sleep to the next deadline; the read goes out
+            state = bus.read()               # its replies: position, torque, errors, watchdog
             bus.write_goal(theta)            # one Sync Write of Goal Position
-            state = bus.read()               # one (Fast) Sync Read of Present Position
-            bus.tick()                       # sleep to the next deadline on a monotonic clock
-    # exit: hold where the joints are, then torque per [control] on_exit, close the port
+    # exit: hold (on a fault: where the joints are), then torque per [control] on_exit
 
     gimbal run config/tours/basic.toml --backend dynamixel --port /dev/ttyUSB0
 
-Ticks and angles: θ = sign · (ticks − 2048) · 2π/4096 − offset [rad] (``offset_deg`` and ``sign``
-of each ``[[joint]]``). A joint whose ``range_deg`` fits inside one turn of ticks (0 ~ 4095) runs
+Ticks and angles: θ = sign · (ticks + turns − 2048) · 2π/4096 − offset [rad] (``offset_deg`` and
+``sign`` of each ``[[joint]]``; ``turns``: whole turns a servo forgot at power-up, restored from
+:mod:`controller.dynamixel.turns`). A joint whose ``range_deg`` fits inside one turn of ticks runs
 in Position Control Mode with Min/Max Position Limit set to that range, so the servo itself
-refuses to leave it; a wider range runs in Extended Position Control Mode (multi-turn, ±256 rev,
-position limits unused by the firmware). 4-byte items are two's complement on the wire; the SDK
-returns them unsigned and they are reinterpreted here, so multi-turn positions below tick 0 read
-right.
+refuses to leave it; a wider range runs in Extended Position Control Mode (multi-turn).
 
-What the backend does that bare SDK loops usually do not (issue 5):
+What the backend does that bare SDK loops usually do not:
 
-- Connect: open the port, ping every id (a missing one names id, port and baud and suggests
-  ``gimbal doctor``), check each Model Number against the config, refuse a latched hardware error
-  (``gimbal reboot ID``), set Operating Mode and position limits only when they differ (EEPROM:
-  torque off first), clear a tripped Bus Watchdog, zero the profile (the host plans the motion).
-- No jump at start: torque only after Goal Position = Present Position; the plan starts there.
-- The Bus Watchdog (98) is armed with torque (``watchdog_s``, 20 ms units), so the servos stop on
-  their own when this host hangs or dies; it is disarmed on a clean exit.
-- The SDK's group reads drop each status packet's error byte (and with it the Alert bit), so
-  Hardware Error Status (70) is read every ``hw_check_s`` (0.05 s: a fault is seen within 0.1 s);
-  its bits are decoded by name.
-- A missing or corrupt reply is retried ``retries`` times within the tick; past that, or on a
-  hardware error, a one-line ``BusTimeoutError`` / ``CommunicationError`` / ``HardwareFaultError``
-  names the servo, the fault and the next step. The port vanishing (USB unplugged:
-  ``termios.error`` / ``OSError`` / ``SerialException`` from the SDK) is a ``CommunicationError``.
-- Exit: goal = present position (hold), then torque per ``on_exit`` ("release": off once the
-  joints have stopped; "hold"), never raising over the error that ended the run.
-
-The SDK surface used is described by the small Protocols below (``PortLike``, ``PacketLike``,
-``SyncReadLike``, ``SyncWriteLike``, bundled in :class:`Sdk`), so a fake could stand in; the
-tests drive the real SDK over a pty against ``sim.emulator``.
+- Connect: ping every id, check each Model Number, the firmware (the Bus Watchdog needs v38; Fast
+  Sync Read is used from v45), refuse a latched hardware error (``gimbal reboot ID``); read and
+  set, only where they differ (EEPROM: torque off first): Operating Mode, position limits, Homing
+  Offset 0 (another tool's offset would shift every angle), Drive Mode 0 (bit 0 reverses the
+  direction, bit 3 turns torque on at a goal write), Shutdown with at least the factory bits,
+  Status Return Level 2 (below it reads go unanswered), Return Delay Time; zero the profile (the
+  host plans the motion); map the tick's items into Indirect Data; restore forgotten turns.
+- One Sync Read a tick, of Indirect Data: Torque Enable, Hardware Error Status, Bus Watchdog,
+  (Present Load or Current, Present Velocity), Present Position. So a servo that rebooted (a
+  power glitch: torque off, the indirect map back to its defaults), latched a hardware error or
+  saw its watchdog trip stops the run at the next tick, named, at no extra transaction.
+- Nothing from the wire is trusted: :mod:`controller.dynamixel.bus` matches every reply; here a
+  reading that implies a joint moved faster than its servo can (no-load speed at the supply,
+  × 1.5) since the last trusted reading is refused and read again; no goal is written farther
+  from the last trusted position than the plan's lead plus a period of motion (× 1.5, + 2°).
+- No jump at start: torque only after Goal Position = Present Position.
+- The Bus Watchdog is armed with torque, so the servos stop on their own when this host hangs or
+  dies; while a command waits for a person (:meth:`DynamixelBackend.keep_alive`) a heartbeat
+  feeds it; on a clean exit it is disarmed.
+- Exit: on a fault or Ctrl-C the goal becomes where the joints are (a trusted reading), then
+  torque per ``on_exit``; the turn counts are saved (and every second during a run).
 """
 
 from __future__ import annotations
 
 import contextlib
 import math
-import termios
+import threading
 import time
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from types import TracebackType
-from typing import Any, Protocol, Self
-
-import dynamixel_sdk as _sdk
+from typing import Self
 
 from controller import control_table as ct
 from controller.backend import Joints, JointState
-from controller.config import ON_EXIT, GimbalConfig, JointConfig
+from controller.config import HOST_BAUD_RATES, ON_EXIT, GimbalConfig, JointConfig
 from controller.control_table import ModelSpec, OperatingMode
+from controller.dynamixel.bus import COMM_SUCCESS, REAL_SDK, Bus, Sdk
+from controller.dynamixel.turns import TurnStore, TurnsUnknownError, reconcile
 from controller.errors import (
-    BusTimeoutError,
     CommunicationError,
     ConfigError,
     GimbalError,
     HardwareFaultError,
+    UnsafeGoalError,
 )
 
-# The per-tick registers (address, size), from the control table (the same on every X model).
-_GOAL_POSITION = ct.addresses("XL430-W250")["Goal_Position"]
-_PRESENT_POSITION = ct.addresses("XL430-W250")["Present_Position"]
+__all__ = ["DEFAULT_WATCHDOG_S", "DynamixelBackend", "ServoJoint"]
+
 #: Bus Watchdog time [s] when none is given: the servos stop 100 ms after the host goes quiet.
 DEFAULT_WATCHDOG_S = 0.1
-_HARDWARE_ERROR = ct.addresses("XL430-W250")["Hardware_Error_Status"]
+#: Firmware versions (Firmware Version(6)) from which the Bus Watchdog and Fast Sync Read exist.
+WATCHDOG_FIRMWARE = 38
+FAST_SYNC_READ_FIRMWARE = 45
+#: The factory Shutdown(63) bits: overload, electrical shock, overheating.
+SHUTDOWN_BITS = 0x34
+#: A reading may imply at most this many times the servo's no-load speed, plus a few ticks.
+SPEED_MARGIN = 1.5
+SLACK_TICKS = 16
+#: A goal may be this much farther [rad] than the lead and a period of motion allow (2°).
+GOAL_SLACK = math.radians(2.0)
+#: How often [s] a run saves the multi-turn joints' positions.
+SAVE_TURNS_S = 1.0
 
-COMM_SUCCESS = _sdk.COMM_SUCCESS
-COMM_RX_TIMEOUT = _sdk.COMM_RX_TIMEOUT
-COMM_RX_CORRUPT = _sdk.COMM_RX_CORRUPT
-#: Status packet error byte: bit 7 is the Alert bit (Hardware Error Status is non-zero).
-ALERT = 0x80
-# Errors the SDK lets through when the port disappears: termios.error (tcflush in clearPort)
-# is not an OSError; serial.SerialException is.
-_PORT_ERRORS: tuple[type[BaseException], ...] = (OSError, termios.error)
-#: Status-packet error numbers (e-Manual, Protocol 2.0 "Status Packet") -> name.
-STATUS_ERRORS: Mapping[int, str] = {
-    1: "Result Fail",
-    2: "Instruction Error",
-    3: "CRC Error",
-    4: "Data Range Error",
-    5: "Data Length Error",
-    6: "Data Limit Error",
-    7: "Access Error",
-}
-
-
-# --- the SDK surface, as Protocols ----------------------------------------------------------
-
-
-class PortLike(Protocol):
-    """What is used of ``dynamixel_sdk.PortHandler``."""
-
-    is_open: bool
-
-    def openPort(self) -> bool: ...
-    def setBaudRate(self, baudrate: int) -> bool: ...
-    def closePort(self) -> None: ...
-
-
-class PacketLike(Protocol):
-    """What is used of ``dynamixel_sdk.Protocol2PacketHandler`` (results: ``COMM_*`` codes)."""
-
-    def ping(self, port: PortLike, dxl_id: int) -> tuple[int, int, int]: ...
-    def broadcastPing(self, port: PortLike) -> tuple[dict[int, list[int]], int]: ...
-    def readTxRx(
-        self, port: PortLike, dxl_id: int, address: int, length: int
-    ) -> tuple[list[int], int, int]: ...
-    def writeTxRx(
-        self, port: PortLike, dxl_id: int, address: int, length: int, data: list[int]
-    ) -> tuple[int, int]: ...
-    def reboot(self, port: PortLike, dxl_id: int) -> tuple[int, int]: ...
-    def syncReadTx(
-        self,
-        port: PortLike,
-        start_address: int,
-        data_length: int,
-        param: list[int],
-        param_length: int,
-        fast_option: bool,
-    ) -> int: ...
-    def readRx(self, port: PortLike, dxl_id: int, length: int) -> tuple[list[int], int, int]: ...
-    def getTxRxResult(self, result: int) -> str: ...
-
-
-class SyncReadLike(Protocol):
-    """What is used of ``dynamixel_sdk.GroupSyncRead`` (4.1: ``fastSyncRead`` sends 0x8A)."""
-
-    data_dict: dict[int, Any]  # id -> the bytes of its last reply (a list or bytearray)
-
-    def addParam(self, dxl_id: int) -> bool: ...
-    def fastSyncRead(self) -> int: ...
-    def fastSyncReadTxPacket(self) -> int: ...
-    def fastSyncReadRxPacket(self) -> int: ...
-
-
-class SyncWriteLike(Protocol):
-    """What is used of ``dynamixel_sdk.GroupSyncWrite``."""
-
-    def addParam(self, dxl_id: int, data: list[int]) -> bool: ...
-    def changeParam(self, dxl_id: int, data: list[int]) -> bool: ...
-    def txPacket(self) -> int: ...
-
-
-@dataclass(frozen=True)
-class Sdk:
-    """Factories for the SDK objects; :data:`REAL_SDK` is dynamixel-sdk itself."""
-
-    port: Callable[[str], PortLike]
-    packet_handler: Callable[[], PacketLike]
-    sync_read: Callable[[PortLike, PacketLike, int, int], SyncReadLike]
-    sync_write: Callable[[PortLike, PacketLike, int, int], SyncWriteLike]
-
-
-REAL_SDK = Sdk(
-    port=_sdk.PortHandler,
-    packet_handler=lambda: _sdk.PacketHandler(2.0),
-    sync_read=_sdk.GroupSyncRead,
-    sync_write=_sdk.GroupSyncWrite,
-)
-
-
-# --- ticks <-> joint angles -----------------------------------------------------------------
+_REG = ct.control_table("XL430-W250")  # the X series' shared items (the same address on all)
+_GOAL_POSITION = (_REG["Goal_Position"].address, _REG["Goal_Position"].size)
+_PRESENT_POSITION = (_REG["Present_Position"].address, _REG["Present_Position"].size)
+_HARDWARE_ERROR = (_REG["Hardware_Error_Status"].address, 1)
 
 
 @dataclass(frozen=True, slots=True)
@@ -196,6 +113,7 @@ class ServoJoint:
     mode: OperatingMode
     lo_tick: int
     hi_tick: int
+    max_velocity: float  # the config's joint limit [rad/s]
 
     @classmethod
     def from_config(cls, index: int, joint: JointConfig) -> ServoJoint:
@@ -211,7 +129,8 @@ class ServoJoint:
                 f"[[joint]] {index + 1} ({joint.name}): expected a servo with Operating Mode "
                 f"{mode.name}, got {spec.name}; choose another servo or range_deg"
             )
-        return cls(index, joint.name, joint.id, spec, joint.sign, joint.offset, mode, lo, hi)
+        return cls(index, joint.name, joint.id, spec, joint.sign, joint.offset, mode, lo, hi,
+                   joint.max_velocity)  # fmt: skip
 
     def angle(self, ticks: int) -> float:
         """Present Position [ticks] -> joint angle [rad]."""
@@ -224,12 +143,12 @@ class ServoJoint:
         return min(self.hi_tick, max(self.lo_tick, ct.rad_to_ticks(angle, self.sign, self.offset)))
 
     @property
+    def multi_turn(self) -> bool:
+        return self.mode == OperatingMode.EXTENDED_POSITION
+
+    @property
     def label(self) -> str:
         return f"servo {self.id} ({self.name})"
-
-
-def _to_bytes(value: int, size: int) -> list[int]:
-    return list((value & ((1 << (8 * size)) - 1)).to_bytes(size, "little"))
 
 
 def _joint_values(values: Joints, name: str) -> Joints:
@@ -247,458 +166,16 @@ def _joint_values(values: Joints, name: str) -> Joints:
     return a, b, c
 
 
-def _signed(value: int, size: int) -> int:
-    bit = 1 << (8 * size - 1)
-    return value - (bit << 1) if value & bit else value
+@dataclass(frozen=True, slots=True)
+class _Reading:
+    """One servo's part of the tick's Sync Read (raw units)."""
 
-
-def status_error_text(error: int) -> str:
-    """A status packet's error byte by name (``"Data Limit Error"``, ``"Alert"``)."""
-    parts = []
-    if error & 0x7F:
-        parts.append(STATUS_ERRORS.get(error & 0x7F, f"error {error & 0x7F}"))
-    if error & ALERT:
-        parts.append("Alert (Hardware Error Status is non-zero)")
-    return " + ".join(parts) or "no error"
-
-
-# --- the bus --------------------------------------------------------------------------------
-
-
-@dataclass
-class BusStats:
-    """Counters of one connection: transactions, retries, and what failed."""
-
-    transactions: int = 0
-    retries: int = 0
-    timeouts: int = 0
-    corrupt: int = 0
-    fast_fallbacks: int = 0
-    hw_checks: int = 0
-
-
-class Bus:
-    """One serial port at one baud rate, Protocol 2.0, with bounded retries and named errors.
-
-    Every call that reaches the SDK runs inside :meth:`_guard`, so a vanished port is a
-    :class:`CommunicationError`, never a traceback. Reads and writes retry ``retries`` times.
-    """
-
-    def __init__(self, port: str, baudrate: int, *, sdk: Sdk = REAL_SDK, retries: int = 2) -> None:
-        if retries < 0:
-            raise ValueError(f"retries: expected >= 0, got {retries}")
-        self.port_name = port
-        self.baudrate = baudrate
-        self.retries = retries
-        self.sdk = sdk
-        self.stats = BusStats()
-        self.dead = False  # the port vanished: nothing more can be sent
-        self._port: PortLike | None = None
-        self._ph: PacketLike = sdk.packet_handler()
-        self._reads: dict[tuple[int, int, tuple[int, ...]], SyncReadLike] = {}
-        self._writes: dict[tuple[int, int], tuple[SyncWriteLike, set[int]]] = {}
-        # A Sync Read whose instruction has gone out and whose replies are still to be taken:
-        # ((address, size, ids), fast), see begin_sync_read.
-        self._inflight: tuple[tuple[int, int, tuple[int, ...]], bool] | None = None
-        self.last_traffic = time.monotonic()  # when an instruction last went out [s]
-
-    @property
-    def where(self) -> str:
-        return f"{self.port_name} at {self.baudrate} bps"
-
-    # -- lifecycle -------------------------------------------------------------------------
-
-    def open(self) -> None:
-        """Open the port at the baud rate; CommunicationError naming the port if it cannot."""
-        port = self.sdk.port(self.port_name)
-        try:
-            ok = port.openPort() and port.setBaudRate(self.baudrate)
-        except _PORT_ERRORS as err:
-            raise CommunicationError(
-                f"cannot open serial port {self.port_name}: {err}; expected a USB adapter "
-                "there (is it plugged in, and is --port right?); `gimbal doctor` lists the "
-                "serial ports and checks permissions"
-            ) from None
-        if not ok:
-            raise CommunicationError(
-                f"cannot set {self.port_name} to {self.baudrate} bps: the SDK refused that "
-                "rate; use one of the servo baud rates (1000000 is the default)"
-            )
-        self._port = port
-
-    def close(self) -> None:
-        """Close the port (never raises: also called while leaving on an error)."""
-        port, self._port = self._port, None
-        self._inflight = None
-        # The group packets hold the port they were made with: a reopened port needs new ones.
-        self._reads.clear()
-        self._writes.clear()
-        self.dead = False
-        if port is not None:
-            with contextlib.suppress(Exception):
-                if port.is_open:
-                    port.closePort()
-
-    @contextlib.contextmanager
-    def _guard(self, what: str) -> Iterator[PortLike]:
-        if self._inflight is not None:
-            self._settle()
-        port = self._open_port(what)
-        try:
-            yield port
-        except _PORT_ERRORS as err:
-            raise self._vanished(what, err) from None
-        finally:
-            self.last_traffic = time.monotonic()
-
-    def _open_port(self, what: str) -> PortLike:
-        if self._port is None or self.dead:
-            raise CommunicationError(
-                f"{what}: port {self.port_name} is closed (it vanished earlier or was never "
-                "opened); reconnect the USB adapter and run again"
-            )
-        return self._port
-
-    def _vanished(self, what: str, err: BaseException) -> CommunicationError:
-        self.dead = True
-        return CommunicationError(
-            f"port {self.port_name} vanished during {what} ({type(err).__name__}: {err}); "
-            "the USB adapter was unplugged or lost power: reconnect it, then "
-            f"`gimbal doctor --port {self.port_name}`"
-        )
-
-    def _result_text(self, result: int) -> str:
-        return self._ph.getTxRxResult(result).replace("[TxRxResult] ", "").rstrip("!")
-
-    def _fail(self, label: str, what: str, result: int, attempts: int) -> CommunicationError:
-        """The named error for a transaction that failed ``attempts`` times with ``result``."""
-        if result == COMM_RX_TIMEOUT:
-            return BusTimeoutError(
-                f"{label} on {self.where}: no reply to {what} ({attempts} tries: "
-                f"{self._result_text(result)}); check its cable and power, then "
-                f"`gimbal doctor --port {self.port_name}`"
-            )
-        if result == COMM_RX_CORRUPT:
-            return CommunicationError(
-                f"{label} on {self.where}: corrupt reply to {what} ({attempts} tries: bad CRC "
-                "or short packet); check the cable and connectors, try a lower baud rate, then "
-                f"`gimbal doctor --port {self.port_name}`"
-            )
-        return CommunicationError(
-            f"{label} on {self.where}: {what} failed ({attempts} tries: "
-            f"{self._result_text(result)}); `gimbal doctor --port {self.port_name}`"
-        )
-
-    def _count(self, result: int) -> None:
-        if result == COMM_RX_TIMEOUT:
-            self.stats.timeouts += 1
-        elif result == COMM_RX_CORRUPT:
-            self.stats.corrupt += 1
-
-    # -- unicast ---------------------------------------------------------------------------
-
-    def ping(self, dxl_id: int, retries: int | None = None) -> tuple[int, int, int]:
-        """Ping ``dxl_id``: (model number, COMM result, status error)."""
-        result, model, error = COMM_RX_TIMEOUT, 0, 0
-        for attempt in range(1 + (self.retries if retries is None else retries)):
-            with self._guard(f"ping of servo {dxl_id}") as port:
-                model, result, error = self._ph.ping(port, dxl_id)
-            self.stats.transactions += 1
-            if result == COMM_SUCCESS:
-                break
-            self._count(result)
-            self.stats.retries += attempt > 0
-        return model, result, error
-
-    def read(
-        self, dxl_id: int, spec: ModelSpec, item: str, label: str = "", retries: int | None = None
-    ) -> tuple[int, int]:
-        """One control-table item of ``dxl_id``: (value, status error byte)."""
-        reg = spec.registers[item]
-        label = label or f"servo {dxl_id}"
-        n = 1 + (self.retries if retries is None else retries)
-        for attempt in range(n):
-            with self._guard(f"read of {item} from {label}") as port:
-                data, result, error = self._ph.readTxRx(port, dxl_id, reg.address, reg.size)
-            self.stats.transactions += 1
-            if result == COMM_SUCCESS:
-                if error & 0x7F:
-                    raise CommunicationError(
-                        f"{label} on {self.where}: read of {item}({reg.address}) refused with "
-                        f"{status_error_text(error)}; expected the {spec.name} control table: "
-                        "check the servo model in the config"
-                    )
-                value = int.from_bytes(bytes(data[: reg.size]), "little", signed=reg.signed)
-                return value, error
-            self._count(result)
-            self.stats.retries += attempt < n - 1
-        raise self._fail(label, f"a read of {item}({reg.address})", result, n)
-
-    def write(
-        self,
-        dxl_id: int,
-        spec: ModelSpec,
-        item: str,
-        value: int,
-        label: str = "",
-        retries: int | None = None,
-    ) -> int:
-        """Write one item and check the status packet; returns its error byte (Alert only)."""
-        reg = spec.registers[item]
-        label = label or f"servo {dxl_id}"
-        n = 1 + (self.retries if retries is None else retries)
-        for attempt in range(n):
-            with self._guard(f"write of {item} to {label}") as port:
-                result, error = self._ph.writeTxRx(
-                    port, dxl_id, reg.address, reg.size, _to_bytes(value, reg.size)
-                )
-            self.stats.transactions += 1
-            if result == COMM_SUCCESS:
-                if error & 0x7F:
-                    raise _refused(label, self.where, item, reg.address, value, error)
-                return error
-            self._count(result)
-            self.stats.retries += attempt < n - 1
-        raise self._fail(label, f"a write of {item}({reg.address}) = {value}", result, n)
-
-    def reboot(self, dxl_id: int) -> tuple[int, int]:
-        """Send Reboot (0x08) to ``dxl_id``: (COMM result, status error)."""
-        with self._guard(f"reboot of servo {dxl_id}") as port:
-            return self._ph.reboot(port, dxl_id)
-
-    def broadcast_ping(self) -> dict[int, tuple[int, int]]:
-        """Every servo answering at this baud rate: id -> (model number, firmware version)."""
-        with self._guard("broadcast ping") as port:
-            found, result = self._ph.broadcastPing(port)
-        if result not in (COMM_SUCCESS, COMM_RX_TIMEOUT, COMM_RX_CORRUPT):
-            raise CommunicationError(
-                f"broadcast ping on {self.where} failed: {self._result_text(result)}"
-            )
-        return {i: (int(v[0]), int(v[1])) for i, v in found.items()}
-
-    # -- group -----------------------------------------------------------------------------
-
-    def sync_read(
-        self,
-        ids: Sequence[int],
-        labels: Mapping[int, str],
-        address: int,
-        size: int,
-        what: str,
-        *,
-        fast: bool = True,
-        retries: int | None = None,
-        raw: bool = False,
-    ) -> tuple[dict[int, Any], bool]:
-        """Read ``size`` bytes at ``address`` from every id in one Sync Read (signed values, or
-        with ``raw`` the bytes, for a block of several items).
-
-        Tries a Fast Sync Read first when ``fast``; a failed attempt is retried as a plain Sync
-        Read, which tells which servo is missing or corrupt. Returns (values, alert): ``alert``
-        is True when a plain read saw the Alert bit of some servo.
-        """
-        n = 1 + (self.retries if retries is None else retries)
-        result, culprit = COMM_RX_TIMEOUT, ids[0]
-        use_fast = fast
-        sent = False  # the first attempt's instruction went out with begin_sync_read
-        if self._inflight is not None:
-            sent = self._inflight[1] == fast and self._inflight[0] == (address, size, tuple(ids))
-            if sent:
-                self._inflight = None
-            else:
-                self._settle()
-        for attempt in range(n):
-            if use_fast:
-                values, result = self._fast_read(ids, address, size, what, sent, raw)
-                if result == COMM_SUCCESS:
-                    return values, False
-                self.stats.fast_fallbacks += 1
-                use_fast = False  # the plain read names the servo that fails
-            else:
-                values, result, culprit, alert = self._plain_read(
-                    ids, address, size, what, sent, raw
-                )
-                if result == COMM_SUCCESS:
-                    return values, alert
-            sent = False
-            self._count(result)
-            self.stats.retries += attempt < n - 1
-        raise self._fail(labels.get(culprit, f"servo {culprit}"), f"a Sync Read of {what}",
-                         result, n)  # fmt: skip
-
-    def begin_sync_read(
-        self, ids: Sequence[int], address: int, size: int, what: str, *, fast: bool = True
-    ) -> None:
-        """Send a (Fast) Sync Read's instruction and return at once: the servos answer while the
-        host works on, and the next :meth:`sync_read` of the same items takes the replies as
-        its first attempt. Any other transaction first takes and drops them. A send that fails
-        leaves nothing in flight (that read then runs whole, with its retries)."""
-        if self._inflight is not None:
-            self._settle()
-        port = self._open_port(f"a Sync Read of {what}")
-        try:
-            if fast:
-                result = self._group(ids, address, size).fastSyncReadTxPacket()
-            else:
-                result = self._ph.syncReadTx(port, address, size, list(ids), len(ids), False)
-        except _PORT_ERRORS as err:
-            raise self._vanished(f"a Sync Read of {what}", err) from None
-        finally:
-            self.last_traffic = time.monotonic()
-        if result == COMM_SUCCESS:
-            self._inflight = ((address, size, tuple(ids)), fast)
-
-    def _settle(self) -> None:
-        """Take and drop the replies of a read in flight, so the next instruction does not
-        meet them on the bus (or the SDK's port still marked busy)."""
-        inflight, self._inflight = self._inflight, None
-        if inflight is None or self._port is None or self.dead:
-            return
-        (address, size, ids), fast = inflight
-        try:
-            if fast:
-                self._group(ids, address, size).fastSyncReadRxPacket()
-            else:
-                for i in ids:
-                    self._ph.readRx(self._port, i, size)
-        except _PORT_ERRORS as err:
-            raise self._vanished("the replies of a Sync Read", err) from None
-        except IndexError:
-            pass  # a stray packet, see _fast_read: dropped either way
-
-    def _group(self, ids: Sequence[int], address: int, size: int) -> SyncReadLike:
-        key = (address, size, tuple(ids))
-        group = self._reads.get(key)
-        if group is None:
-            assert self._port is not None or self.dead
-            group = self.sdk.sync_read(self._port, self._ph, address, size)  # type: ignore[arg-type]
-            for i in ids:
-                group.addParam(i)
-            self._reads[key] = group
-        return group
-
-    def _fast_read(
-        self,
-        ids: Sequence[int],
-        address: int,
-        size: int,
-        what: str,
-        sent: bool = False,
-        raw: bool = False,
-    ) -> tuple[dict[int, Any], int]:
-        """A Fast Sync Read (0x8A) through GroupSyncRead; ``sent``: take the replies of the
-        instruction begin_sync_read sent."""
-        group = self._reads.get((address, size, tuple(ids))) or self._group(ids, address, size)
-        # What _guard does, inline: this is the control tick's read (a generator-based context
-        # manager costs more than the rest of the wrapper).
-        self._open_port("a Fast Sync Read")
-        try:
-            result = group.fastSyncReadRxPacket() if sent else group.fastSyncRead()
-        except _PORT_ERRORS as err:
-            raise self._vanished(f"a Fast Sync Read of {what}", err) from None
-        except IndexError:
-            # dynamixel-sdk 4.1 indexes the reply's parameters before it checks that the packet
-            # is a Fast Sync Read's: a stray status packet of one servo (a reply come after its
-            # timeout) raises here. For this read it is a corrupt reply: retried, or plain.
-            result = COMM_RX_CORRUPT
-        finally:
-            self.last_traffic = time.monotonic()
-        self.stats.transactions += 1
-        if result != COMM_SUCCESS:
-            return {}, result
-        # The replies' bytes as the SDK stored them (getData would check again what the result
-        # already says, at 4 calls per value): little-endian, signed like every X-series item
-        # read in a group here.
-        data = group.data_dict
-        if raw:
-            return {i: bytes(data[i]) for i in ids}, result
-        return {i: int.from_bytes(data[i], "little", signed=True) for i in ids}, result
-
-    def _plain_read(
-        self,
-        ids: Sequence[int],
-        address: int,
-        size: int,
-        what: str,
-        sent: bool = False,
-        raw: bool = False,
-    ) -> tuple[dict[int, Any], int, int, bool]:
-        """Sync Read (0x82) through the packet handler, so each status packet's error byte (and
-        the Alert bit GroupSyncRead drops) is seen; stops at the first servo that fails.
-        ``sent``: take the replies of the instruction begin_sync_read sent."""
-        values: dict[int, int] = {}
-        alert = False
-        with self._guard(f"a Sync Read of {what}") as port:
-            self.stats.transactions += 1
-            result = (
-                COMM_SUCCESS
-                if sent
-                else self._ph.syncReadTx(port, address, size, list(ids), len(ids), False)
-            )
-            if result != COMM_SUCCESS:
-                return values, result, ids[0], alert
-            for i in ids:
-                data, result, error = self._ph.readRx(port, i, size)
-                if result != COMM_SUCCESS:
-                    return values, result, i, alert
-                alert |= bool(error & ALERT)
-                block = bytes(data[:size])
-                values[i] = block if raw else int.from_bytes(block, "little", signed=True)
-        return values, result, ids[-1], alert
-
-    def sync_write(self, address: int, size: int, values: Mapping[int, int], what: str) -> None:
-        """One Sync Write (no reply) of ``size`` bytes at ``address``: id -> value."""
-        key = (address, size)
-        entry = self._writes.get(key)
-        if entry is None:
-            entry = (self.sdk.sync_write(self._port, self._ph, address, size), set())  # type: ignore[arg-type]
-            self._writes[key] = entry
-        group, known = entry
-        for i, v in values.items():
-            data = _to_bytes(v, size)
-            if i in known:
-                group.changeParam(i, data)
-            else:
-                group.addParam(i, data)
-                known.add(i)
-        if self._inflight is not None:
-            self._settle()
-        self._open_port(f"a Sync Write of {what}")
-        try:  # _guard inline: this is the control tick's write
-            result = group.txPacket()
-        except _PORT_ERRORS as err:
-            raise self._vanished(f"a Sync Write of {what}", err) from None
-        finally:
-            self.last_traffic = time.monotonic()
-        self.stats.transactions += 1
-        if result != COMM_SUCCESS:
-            raise CommunicationError(
-                f"Sync Write of {what} on {self.where} failed: {self._result_text(result)}; "
-                f"`gimbal doctor --port {self.port_name}`"
-            )
-
-
-def _refused(
-    label: str, where: str, item: str, address: int, value: int, error: int
-) -> GimbalError:
-    text = status_error_text(error)
-    code = error & 0x7F
-    if item == "Torque_Enable" and code == 1:
-        return HardwareFaultError(
-            f"{label} on {where}: torque on refused ({text}): a hardware error is latched; "
-            f"read it with `gimbal doctor`, remove the cause, then `gimbal reboot ID`"
-        )
-    hint = {
-        6: "the value is outside the servo's limits (Min/Max Position Limit in position mode)",
-        7: "EEPROM items are locked while torque is on, and read-only items cannot be written",
-        4: "the value is outside the item's range",
-    }.get(code, "see the e-Manual for the item")
-    return CommunicationError(
-        f"{label} on {where}: write of {item}({address}) = {value} refused with {text}: {hint}"
-    )
-
-
-# --- the backend ----------------------------------------------------------------------------
+    torque: int
+    hardware_error: int
+    watchdog: int
+    position: int  # [ticks], the servo's own count
+    velocity: int = 0  # [0.229 rev/min]
+    effort: int = 0  # Present Load [0.1 %] or Present Current [its unit]
 
 
 class DynamixelBackend:
@@ -713,21 +190,24 @@ class DynamixelBackend:
     port, baudrate : optional
         Override ``[dynamixel]`` (the ``--port`` / ``--baud`` options).
     retries : int
-        Extra attempts per bus transaction before a fault (each missing reply costs the SDK's
-        timeout, about 34 ms with its 16 ms latency-timer assumption).
+        Extra attempts per bus transaction before a fault.
     watchdog_s : float, optional
         Bus Watchdog time [s], in 20 ms units (0.1 s -> 5); 0 leaves it off. Default
         :data:`DEFAULT_WATCHDOG_S`, and never less than 2.5 control periods.
-    hw_check_s : float
-        Interval [s] of the Hardware Error Status read (seen within twice this).
     on_exit : "release" | "hold", optional
         Torque after the run (default: the config's ``[control] on_exit``).
     return_delay_zero : bool
         Set Return Delay Time(9) to 0 (EEPROM; the factory 500 µs costs ~1.5 ms per read).
     fast_read : bool
-        Use Fast Sync Read (0x8A) when the firmware answers it.
+        Use Fast Sync Read (0x8A) where the firmware has it.
     settle_timeout : float
         How long [s] the exit waits for the joints to stop before releasing torque.
+    turns : TurnStore, optional
+        Where the multi-turn joints' positions are kept (default: the config's store).
+    latency_ms : float, optional
+        The USB adapter's latency timer [ms] (default: from sysfs, else 16).
+    notify : callable, optional
+        Receives one-line notices for the person (e.g. a first connection trusting the turns).
     """
 
     name = "dynamixel"
@@ -742,19 +222,21 @@ class DynamixelBackend:
         sdk: Sdk = REAL_SDK,
         retries: int = 2,
         watchdog_s: float | None = None,
-        hw_check_s: float = 0.05,
         on_exit: str | None = None,
         return_delay_zero: bool = False,
         fast_read: bool = True,
         settle_timeout: float = 0.5,
+        turns: TurnStore | None = None,
+        latency_ms: float | None = None,
+        notify: Callable[[str], None] | None = None,
     ) -> None:
         if not (math.isfinite(period) and 0 < period <= 1):
             raise ValueError(f"period: expected 0 < period <= 1 s, got {period!r}")
         exit_mode = on_exit if on_exit is not None else cfg.on_exit
         if exit_mode not in ON_EXIT:
             raise ValueError(f"on_exit: expected one of {', '.join(ON_EXIT)}, got {exit_mode!r}")
-        if baudrate is not None and baudrate not in ct.BAUD_RATES.values():
-            valid = ", ".join(str(b) for b in sorted(ct.BAUD_RATES.values()))
+        if baudrate is not None and baudrate not in HOST_BAUD_RATES:
+            valid = ", ".join(str(b) for b in HOST_BAUD_RATES)
             raise ConfigError(f"--baud: expected one of {valid}, got {baudrate}")
         if watchdog_s is None:
             watchdog_s = DEFAULT_WATCHDOG_S
@@ -771,47 +253,77 @@ class DynamixelBackend:
         self.joints = tuple(ServoJoint.from_config(i, j) for i, j in enumerate(cfg.joints))
         self.ids = tuple(j.id for j in self.joints)
         self._labels = {j.id: j.label for j in self.joints}
-        # The tick's read: Present Position alone, or the block from Present Velocity(128) or
-        # Present Current/Load(126) up to it (one Sync Read of consecutive items).
         self.reads_velocity = "velocity" in cfg.read
         self.reads_effort = "effort" in cfg.read
-        first = 126 if self.reads_effort else 128 if self.reads_velocity else _PRESENT_POSITION[0]
-        self._block = (first, _PRESENT_POSITION[0] + _PRESENT_POSITION[1] - first)
+        self._block = self._block_layout()
         self._effort_scale: dict[int, float] = {}  # id -> 1 / full scale, set at connect
-        # Per joint on the tick: (id, sign, offset, lowest, highest goal) for goals and
-        # (id, sign · 2π/4096, offset) for Present Position -> angle.
-        self._to_ticks = tuple((j.id, j.sign, j.offset, j.lo_tick, j.hi_tick) for j in self.joints)
-        self._to_angle = tuple(
-            (j.id, j.sign * 2.0 * math.pi / ct.TICKS_PER_REV, j.offset) for j in self.joints
-        )
         self.bus = Bus(
             port if port is not None else cfg.dynamixel.port,
             baudrate if baudrate is not None else cfg.dynamixel.baudrate,
             sdk=sdk,
             retries=retries,
+            latency_ms=latency_ms,
         )
         self.watchdog_units = units
         self._watchdog_s = units * ct.WATCHDOG_UNIT_S
-        self.hw_check_s = hw_check_s
         self.return_delay_zero = return_delay_zero
         self.fast_read = fast_read
         self.settle_timeout = settle_timeout
+        self.turn_store = turns if turns is not None else TurnStore.for_config(cfg.source)
+        self._notify = notify or (lambda text: None)
         self.firmware: dict[int, int] = {}
         self.eeprom_writes: list[tuple[int, str, int]] = []  # (id, item, value), for reports
+        self.notices: list[str] = []
         self._torque = False
+        self._holding: set[int] = set()  # servos whose torque is on, as this backend knows
         self._armed = False
         self._voltage: dict[int, float] = {}  # Present Input Voltage at connect [V]
+        self._turns: dict[int, int] = {j.id: 0 for j in self.joints}  # ticks added to readings
+        self._trusted: dict[int, tuple[int, float]] = {}  # id -> (true ticks, time.monotonic())
+        self._max_speed: dict[int, float] = {}  # id -> the fastest plausible speed [ticks/s]
+        # id -> (ticks/s, ticks): how far a goal may be from the trusted position, by its age
+        self._goal_bound: dict[int, tuple[float, float]] = {}
+        self._saved_at = -math.inf
         self._late = 0
         self._t0 = time.monotonic()
         self._now = 0.0
         self._deadline: float | None = None
-        self._last_hw_check = -math.inf
         self._goal: dict[int, int] = {}
+        self._tick_map: tuple[tuple[int, int, float, float, int, int, int], ...] = ()
+        self._remap()
+
+    # -- layout ----------------------------------------------------------------------------
+
+    def _block_layout(self) -> tuple[int, ...]:
+        """The tick's items, byte by byte, as Indirect Address values: Torque Enable, Hardware
+        Error Status, Bus Watchdog, (Present Load/Current), (Present Velocity), Present
+        Position. Its last four bytes are the position, so the order never changes the parse."""
+        items = ["Torque_Enable", "Hardware_Error_Status", "Bus_Watchdog"]
+        if self.reads_effort:
+            items.append("Present_Load_Or_Current")
+        if self.reads_velocity or self.reads_effort:
+            items.append("Present_Velocity")
+        items.append("Present_Position")
+        out: list[int] = []
+        for item in items:
+            address, size = (126, 2) if item == "Present_Load_Or_Current" else (
+                _REG[item].address, _REG[item].size)  # fmt: skip
+            out += range(address, address + size)
+        return tuple(out)
+
+    def _remap(self) -> None:
+        """The tick path's per-joint constants (turn offsets folded into the centre tick):
+        (id, sign, sign · 2π/4096, offset, centre, lowest goal, highest goal)."""
+        self._tick_map = tuple(
+            (j.id, j.sign, j.sign * 2.0 * math.pi / ct.TICKS_PER_REV, j.offset,
+             ct.CENTER_TICK - self._turns[j.id], j.lo_tick, j.hi_tick)
+            for j in self.joints
+        )  # fmt: skip
 
     # -- lifecycle -------------------------------------------------------------------------
 
     def __enter__(self) -> Self:
-        """Open, ping, check models, set up EEPROM/RAM items; torque stays as found."""
+        """Open, ping, check, set up; restore turns; torque stays as found."""
         self.bus.open()
         try:
             self._connect()
@@ -844,7 +356,7 @@ class DynamixelBackend:
             model, result, _ = bus.ping(j.id)
             if result != COMM_SUCCESS:
                 raise CommunicationError(
-                    f"{j.label} did not answer a ping on {bus.port_name} at {bus.baudrate} bps "
+                    f"{j.label} did not answer a ping on {bus.where} "
                     f"({bus._result_text(result)}); expected a {j.spec.name} with id {j.id} "
                     f"(config {self.cfg.source}); check its power and cable, its id and baud "
                     f"rate: `gimbal doctor --port {bus.port_name}` scans for servos"
@@ -858,7 +370,14 @@ class DynamixelBackend:
                     f"{j.index + 1} servo, got {name} (model number {model}); fix the config's "
                     "servo key or connect the right servo"
                 )
+            self._status_return_level(j)
             self.firmware[j.id] = bus.read(j.id, j.spec, "Firmware_Version", j.label)[0]
+            if self.watchdog_units and self.firmware[j.id] < WATCHDOG_FIRMWARE:
+                raise HardwareFaultError(
+                    f"{j.label} on {bus.where}: firmware v{self.firmware[j.id]} has no Bus "
+                    f"Watchdog (v{WATCHDOG_FIRMWARE} or newer), so it would not stop if this "
+                    "host hung; update its firmware with DYNAMIXEL Wizard 2.0"
+                )
             units, _ = bus.read(j.id, j.spec, "Present_Input_Voltage", j.label)
             self._voltage[j.id] = units * ct.VOLTAGE_UNIT_V
             if self.reads_effort:
@@ -869,24 +388,52 @@ class DynamixelBackend:
                     self._effort_scale[j.id] = 1.0 / max(limit, 1)
                 else:
                     self._effort_scale[j.id] = 1e-3
-        self.check_hardware_errors(force=True)
+        self.check_hardware_errors()
         for j in self.joints:
             self._setup(j)
-        if self.fast_read:
-            # Fast Sync Read needs recent firmware; if it fails here but the plain read works,
-            # use the plain one for the whole connection.
-            _, result = bus._fast_read(self.ids, *_PRESENT_POSITION, "Present Position")
-            if result != COMM_SUCCESS:
-                bus.sync_read(
-                    self.ids, self._labels, *_PRESENT_POSITION, "Present Position", fast=False
-                )
-                self.fast_read = False
+        old = [j for j in self.joints if self.firmware[j.id] < FAST_SYNC_READ_FIRMWARE]
+        if self.fast_read and old:
+            self.fast_read = False
+            self._say(
+                f"{', '.join(j.label for j in old)}: firmware v{self.firmware[old[0].id]} has no "
+                "Fast Sync Read: plain Sync Reads (one reply per servo) instead"
+            )
+        self._limits()
+        self._restore_turns()
+
+    def _say(self, text: str) -> None:
+        self.notices.append(text)
+        self._notify(text)
+
+    def _status_return_level(self, j: ServoJoint) -> None:
+        """Status Return Level(68) must be 2 (a reply to every instruction): below it writes go
+        unanswered and at 0 reads too. It is RAM; set it without waiting for a reply."""
+        try:
+            level = self.bus.read(j.id, j.spec, "Status_Return_Level", j.label, retries=0)[0]
+        except CommunicationError:
+            if self.bus.dead:
+                raise
+            level = 0  # pinged, but a read went unanswered
+        if level == 2:
+            return
+        self.bus.write_no_reply(j.id, j.spec, "Status_Return_Level", 2)
+        if self.bus.read(j.id, j.spec, "Status_Return_Level", j.label)[0] != 2:
+            raise CommunicationError(
+                f"{j.label} on {self.bus.where}: Status Return Level is {level} and would not "
+                "become 2, so its replies cannot be checked; set it with DYNAMIXEL Wizard 2.0"
+            )
+        self.eeprom_writes.append((j.id, "Status_Return_Level", 2))
 
     def _setup(self, j: ServoJoint) -> None:
-        """Operating Mode, position limits and Return Delay Time (EEPROM: torque off first, and
-        only for items that differ), a tripped watchdog cleared, the profile switched off."""
+        """Items that must hold for the map and the checks to be right, written only where they
+        differ (EEPROM and the indirect map: torque off first); a tripped watchdog cleared, the
+        profile switched off."""
         bus, spec, label = self.bus, j.spec, j.label
-        wanted: dict[str, int] = {"Operating_Mode": int(j.mode)}
+        wanted: dict[str, int] = {
+            "Operating_Mode": int(j.mode),
+            "Homing_Offset": 0,
+            "Drive_Mode": 0,
+        }
         if j.mode == OperatingMode.POSITION:
             wanted["Min_Position_Limit"] = j.lo_tick
             wanted["Max_Position_Limit"] = j.hi_tick
@@ -897,21 +444,101 @@ class DynamixelBackend:
             for item, value in wanted.items()
             if bus.read(j.id, spec, item, label)[0] != value
         }
+        shutdown = bus.read(j.id, spec, "Shutdown", label)[0]
+        if shutdown & SHUTDOWN_BITS != SHUTDOWN_BITS:
+            changes["Shutdown"] = shutdown | SHUTDOWN_BITS
+        count = len(self._block)
+        base = ct.INDIRECT_ADDRESS_BASE
+        mapped, _ = bus.read_bytes(j.id, base, 2 * count, "Indirect Address", label)
+        remap = [int.from_bytes(mapped[2 * k : 2 * k + 2], "little") for k in range(count)]
+        remap_needed = tuple(remap) != self._block
         torque = bus.read(j.id, spec, "Torque_Enable", label)[0]
-        if changes and torque:
+        if (changes or remap_needed) and torque:
             bus.write(j.id, spec, "Torque_Enable", 0, label)
             torque = 0
         for item, value in changes.items():
             bus.write(j.id, spec, item, value, label)
             self.eeprom_writes.append((j.id, item, value))
+        if remap_needed:
+            data = b"".join(a.to_bytes(2, "little") for a in self._block)
+            bus.write_bytes(j.id, base, data, "Indirect Address", label)
         self._torque = self._torque or bool(torque)
+        if torque:
+            self._holding.add(j.id)
         # A tripped watchdog reads -1 and refuses goals until 0 is written.
-        if bus.read(j.id, spec, "Bus_Watchdog", label)[0] != 0:
+        if self.firmware[j.id] >= WATCHDOG_FIRMWARE and bus.read(j.id, spec, "Bus_Watchdog",
+                                                                  label)[0] != 0:  # fmt: skip
             bus.write(j.id, spec, "Bus_Watchdog", 0, label)
         for item in ("Profile_Velocity", "Profile_Acceleration"):
             # The host plans the motion; a profile left on would smooth (and delay) every goal.
             if bus.read(j.id, spec, item, label)[0] != 0:
                 bus.write(j.id, spec, item, 0, label)
+
+    def _limits(self) -> None:
+        """The plausibility bounds from each servo's supply: the fastest it can turn, and how
+        far a planned goal can be from where it was last seen."""
+        from controller.loop import servo_lag  # the loop owns the lag model
+
+        per_rad = ct.TICKS_PER_REV / (2 * math.pi)
+        for j in self.joints:
+            volts = self._voltage.get(j.id) or j.spec.nominal_voltage
+            no_load = j.spec.no_load_speed_rad_s * max(volts, 1.0) / j.spec.nominal_voltage
+            self._max_speed[j.id] = SPEED_MARGIN * no_load * per_rad
+            lead = servo_lag(j.spec.name, volts)
+            rate = SPEED_MARGIN * j.max_velocity * per_rad  # [ticks/s]
+            # (ticks/s, ticks): a goal may be rate · (age of the reading) + reach away.
+            self._goal_bound[j.id] = (rate, rate * (self.period + lead) + GOAL_SLACK * per_rad)
+
+    def _restore_turns(self) -> None:
+        """Reconcile each multi-turn servo's reading with the saved position (see
+        :mod:`controller.dynamixel.turns`); refuse when they disagree."""
+        state = self._read_state()
+        saved = self.turn_store.load()
+        multi = [j for j in self.joints if j.multi_turn]
+        now = time.monotonic()
+        for j in multi:
+            reading = state[j.id].position
+            try:
+                self._turns[j.id] = reconcile(saved.get(j.id), reading)
+            except TurnsUnknownError as unknown:
+                was = math.degrees(j.angle(unknown.saved))
+                seen = math.degrees(j.angle(reading))
+                raise HardwareFaultError(
+                    f"{j.label}: reads {seen:.1f}° but was left at {was:.1f}° (saved in "
+                    f"{self.turn_store.path}): it was turned while unpowered, and its turn count "
+                    f"is unknown, so nothing moves; turn the ring by hand back to {was:.1f}°, or "
+                    f"say where it is: `gimbal turns --set {j.name}=DEG` (its true angle now)"
+                ) from None
+            if self._turns[j.id]:
+                self._say(
+                    f"{j.label}: forgot {self._turns[j.id] // ct.TICKS_PER_REV:+d} turn(s) at "
+                    f"power-up; restored from {self.turn_store.path}: at "
+                    f"{math.degrees(j.angle(reading + self._turns[j.id])):.1f}°"
+                )
+        if multi and not all(j.id in saved for j in multi):
+            where = ", ".join(
+                f"{j.name} at {math.degrees(j.angle(state[j.id].position)):.1f}°"
+                for j in multi
+                if j.id not in saved
+            )
+            self._say(
+                f"no saved turn counts for {where}: trusting the servos' readings; from now on "
+                f"they are kept in {self.turn_store.path}"
+            )
+        self._remap()
+        for j in self.joints:
+            self._trusted[j.id] = (state[j.id].position + self._turns[j.id], now)
+        self._save_turns()
+
+    def _save_turns(self) -> None:
+        """Write the multi-turn joints' last trusted positions (never raises: a full disk must
+        not stop a run; the next connect then sees the older file)."""
+        ticks = {j.id: self._trusted[j.id][0] for j in self.joints
+                 if j.multi_turn and j.id in self._trusted}  # fmt: skip
+        self._saved_at = time.monotonic()
+        if ticks:
+            with contextlib.suppress(OSError):
+                self.turn_store.save(ticks)
 
     # -- the Backend protocol --------------------------------------------------------------
 
@@ -933,15 +560,21 @@ class DynamixelBackend:
         """Whether this backend switched (or found) torque on."""
         return self._torque
 
+    @property
+    def turn_offsets(self) -> Mapping[int, int]:
+        """Ticks added to each servo's reading: the turns it forgot, restored."""
+        return dict(self._turns)
+
     def enable_torque(self) -> None:
         """Goal Position := Present Position (each write checked), then torque on and the Bus
         Watchdog armed: the servos hold exactly where they are, no jump to a stale goal."""
-        present = self._present()
+        state = self._read_state()
         for j in self.joints:
-            goal = min(j.hi_tick, max(j.lo_tick, present[j.id]))
-            if goal != present[j.id]:
+            present = state[j.id].position
+            goal = min(j.hi_tick, max(j.lo_tick, present))
+            if goal != present:
                 raise HardwareFaultError(
-                    f"{j.label}: at {math.degrees(j.angle(present[j.id])):.1f}°, outside its "
+                    f"{j.label}: at {math.degrees(self._angle(j, present)):.1f}°, outside its "
                     f"range_deg in {self.cfg.source}; torque stays off: turn the joint by hand "
                     "into its range and run again"
                 )
@@ -950,6 +583,7 @@ class DynamixelBackend:
         for j in self.joints:
             self.bus.write(j.id, j.spec, "Torque_Enable", 1, j.label)
         self._torque = True
+        self._holding = set(self.ids)
         if self.watchdog_units:
             for j in self.joints:
                 self.bus.write(j.id, j.spec, "Bus_Watchdog", self.watchdog_units, j.label)
@@ -960,67 +594,79 @@ class DynamixelBackend:
         """Torque off on every servo (each write checked)."""
         for j in self.joints:
             self.bus.write(j.id, j.spec, "Torque_Enable", 0, j.label)
+            self._holding.discard(j.id)
         self._torque = False
 
     def read(self) -> JointState:
-        """Present Position of the three servos (one Sync Read), checking Hardware Error Status
-        every ``hw_check_s`` and the Bus Watchdog after a silence."""
-        if self._armed:
-            self._check_watchdog()
-        if self._block[1] != 4:
-            return self._read_block()
-        present = self._present()
-        if time.monotonic() - self._last_hw_check >= self.hw_check_s:
-            self.check_hardware_errors()
-        (i0, k0, o0), (i1, k1, o1), (i2, k2, o2) = self._to_angle
-        c = ct.CENTER_TICK
-        # ct.ticks_to_rad inline (θ = sign · (ticks − 2048) · 2π/4096 − offset; sign = ±1 makes
-        # the regrouping exact): three function calls less on the tick.
-        p = (k0 * (present[i0] - c) - o0, k1 * (present[i1] - c) - o1, k2 * (present[i2] - c) - o2)
-        # The loop owns time: a reading belongs to the tick it is taken in (as in the sim).
-        return JointState(self._now, p)
-
-    def _read_block(self) -> JointState:
-        """read() with Present Velocity (and Present Current/Load) in the same Sync Read."""
-        blocks, alert = self.bus.sync_read(
-            self.ids, self._labels, *self._block, "Present Position", fast=self.fast_read,
-            raw=True,
-        )  # fmt: skip
-        if alert or time.monotonic() - self._last_hw_check >= self.hw_check_s:
-            self.check_hardware_errors(force=alert)
-        at = self._block[1] - 4  # Present Position is the block's last 4 bytes
+        """The tick's Sync Read: positions (and velocity, effort) of the three servos, after
+        checking torque, hardware errors, the watchdog and plausibility."""
+        state = self._read_state()
         position, velocity, effort = [], [], []
-        for j in self.joints:
-            b = blocks[j.id]
-            position.append(j.angle(int.from_bytes(b[at:], "little", signed=True)))
-            units = int.from_bytes(b[at - 4 : at], "little", signed=True)
-            velocity.append(j.sign * ct.velocity_to_rad_s(units))
+        for (i, sign, k, offset, centre, _, _), j in zip(self._tick_map, self.joints,
+                                                           strict=True):  # fmt: skip
+            r = state[i]
+            position.append(k * (r.position - centre) - offset)
+            if self.reads_velocity or self.reads_effort:
+                velocity.append(sign * ct.velocity_to_rad_s(r.velocity))
             if self.reads_effort:
-                load = int.from_bytes(b[:2], "little", signed=True)
-                effort.append(j.sign * load * self._effort_scale[j.id])
-        p0, p1, p2 = position
-        v0, v1, v2 = velocity
+                effort.append(sign * r.effort * self._effort_scale[j.id])
+        if time.monotonic() - self._saved_at >= SAVE_TURNS_S:
+            self._save_turns()
+        p = (position[0], position[1], position[2])
+        if not velocity:
+            # The loop owns time: a reading belongs to the tick it is taken in (as in the sim).
+            return JointState(self._now, p)
         e = (effort[0], effort[1], effort[2]) if effort else None
-        return JointState(self._now, (p0, p1, p2), (v0, v1, v2), effort=e)
+        return JointState(self._now, p, (velocity[0], velocity[1], velocity[2]), effort=e)
 
     def write_goal(self, position: Joints, velocity: Joints | None = None) -> None:
         """Goal Position of the three servos in one Sync Write. ``velocity`` is not sent: with
-        Profile Velocity 0 and the factory feed-forward gains 0 the servo uses none."""
+        Profile Velocity 0 and the factory feed-forward gains 0 the servo uses none. A goal
+        farther from the last trusted position than a planned one can be is refused
+        (:class:`UnsafeGoalError`) and nothing is sent."""
         a0, a1, a2 = _joint_values(position, "position")
         if velocity is not None:
             _joint_values(velocity, "velocity")
         goal = {}
-        c, scale = ct.CENTER_TICK, ct.TICKS_PER_REV / (2.0 * math.pi)
-        for (i, sign, offset, lo, hi), a in zip(self._to_ticks, (a0, a1, a2), strict=True):
-            # ServoJoint.ticks inline (ct.rad_to_ticks, clamped to the goal bounds).
-            tick = round(c + sign * (a + offset) * scale)
-            goal[i] = lo if tick < lo else hi if tick > hi else tick
+        scale = ct.TICKS_PER_REV / (2.0 * math.pi)
+        trusted, bound, holding = self._trusted, self._goal_bound, self._holding
+        now = time.monotonic()
+        for (i, sign, _, offset, centre, lo, hi), a in zip(self._tick_map, (a0, a1, a2),
+                                                            strict=True):  # fmt: skip
+            tick = round(centre + sign * (a + offset) * scale)
+            tick = lo if tick < lo else hi if tick > hi else tick
+            near = trusted.get(i) if i in holding else None  # limp: the goal moves nothing
+            if near is not None:
+                rate, reach = bound[i]
+                allowed = reach + rate * (now - near[1])
+                if abs(tick + (ct.CENTER_TICK - centre) - near[0]) > allowed:
+                    self._refuse_goal(i, tick + ct.CENTER_TICK - centre, near[0], allowed)
+            goal[i] = tick
         self.bus.sync_write(*_GOAL_POSITION, goal, "Goal Position")
         self._goal = goal
 
+    def _refuse_goal(self, dxl_id: int, tick: int, near: int, allowed: float) -> None:
+        j = next(j for j in self.joints if j.id == dxl_id)
+        per_tick = 360.0 / ct.TICKS_PER_REV
+        raise UnsafeGoalError(
+            f"{j.label}: goal {self._deg(j, tick)}° is {abs(tick - near) * per_tick:.1f}° from "
+            f"where it was last read ({self._deg(j, near)}°), more than a planned goal can be "
+            f"({allowed * per_tick:.1f}°: the lead and the time since that reading at "
+            f"{math.degrees(j.max_velocity):.0f}°/s); nothing was sent. A stalled host or a "
+            "plan from a wrong start does this: run again"
+        )
+
+    def _deg(self, j: ServoJoint, true_ticks: int) -> str:
+        return f"{math.degrees(j.angle(true_ticks)):.1f}"
+
+    def _angle(self, j: ServoJoint, servo_ticks: int) -> float:
+        return j.angle(servo_ticks + self._turns[j.id])
+
     def tick(self) -> float:
         """Sleep to the next deadline (``period`` after the last); a tick already late is
-        counted and starts now, so missed ticks are never caught up in a burst."""
+        counted and starts now, so missed ticks are never caught up in a burst. Then the tick's
+        Sync Read goes out: :meth:`read` takes its replies, while the loop does what needs no
+        reading (the plan's next sample, the last log row)."""
         now = time.monotonic()
         if self._deadline is None:
             self._deadline = now
@@ -1030,87 +676,159 @@ class DynamixelBackend:
         else:
             self._late += 1
             self._deadline = now
-        # Before this tick sends anything: was the host silent long enough (stalled) for the
-        # servos' watchdog to trip? Then they refuse goals, and a Sync Write has no reply to
-        # say so. (The read sent next counts as traffic, so this is the moment to ask.)
-        self._check_watchdog()
         self._now = time.monotonic() - self._t0
-        # The tick's reading starts at its deadline; read() takes the replies. Meanwhile the
-        # loop does what needs no reading (the plan's next sample, the last log row).
-        self.bus.begin_sync_read(self.ids, *self._block, "Present Position", fast=self.fast_read)
+        self.bus.begin_sync_read(self.ids, ct.INDIRECT_DATA_BASE, len(self._block), "the tick",
+                                 fast=self.fast_read)  # fmt: skip
         return self._now
 
-    # -- checks ----------------------------------------------------------------------------
-
-    def _present(self, retries: int | None = None) -> dict[int, int]:
-        values, alert = self.bus.sync_read(
-            self.ids, self._labels, *_PRESENT_POSITION, "Present Position", fast=self.fast_read,
-            retries=retries,
-        )  # fmt: skip
-        if alert:
-            self.check_hardware_errors(force=True)
-        return values
-
-    def check_hardware_errors(self, force: bool = False) -> None:
-        """Read Hardware Error Status(70) of every servo (at most every ``hw_check_s`` unless
-        ``force``); raise HardwareFaultError naming the first servo with bits set."""
-        now = time.monotonic()
-        if not force and now - self._last_hw_check < self.hw_check_s:
+    @contextlib.contextmanager
+    def keep_alive(self) -> Iterator[None]:
+        """While a command waits for a person with torque on: a heartbeat thread reads the
+        servos' state every third of the watchdog time (feeding the watchdog, and checking
+        torque and errors); the first fault it saw is raised on exit. A host that stalls even
+        so (the heartbeat thread starved) still trips the watchdog, and that is named."""
+        if not (self._armed and self._torque):
+            yield
             return
-        self._last_hw_check = now
-        self.bus.stats.hw_checks += 1
+        stop = threading.Event()
+        seen: list[GimbalError] = []
+
+        def beat() -> None:
+            while not stop.wait(self._watchdog_s / 3):
+                try:
+                    self._read_state()
+                except GimbalError as err:
+                    seen.append(err)
+                    return
+
+        thread = threading.Thread(target=beat, name="dxl-heartbeat", daemon=True)
+        thread.start()
+        try:
+            yield
+        finally:
+            stop.set()
+            thread.join()
+        if seen:
+            raise seen[0]
+        self._read_state()  # the pause may have ended on a trip the heartbeat did not see yet
+
+    # -- readings and checks ---------------------------------------------------------------
+
+    def _read_state(self, retries: int | None = None) -> dict[int, _Reading]:
+        """The tick's block of every servo, checked (torque, errors, watchdog, plausibility);
+        an implausible reading is read again, up to the bus' retries."""
+        attempts = 1 + (self.bus.retries if retries is None else retries)
+        for attempt in range(attempts):
+            blocks, _ = self.bus.sync_read(
+                self.ids, self._labels, ct.INDIRECT_DATA_BASE, len(self._block), "the tick",
+                fast=self.fast_read, retries=retries, raw=True,
+            )  # fmt: skip
+            state = {i: self._parse(b) for i, b in blocks.items()}
+            self._check(state)
+            wrong = self._implausible(state)
+            if wrong is None:
+                now = time.monotonic()
+                for i, r in state.items():
+                    self._trusted[i] = (r.position + self._turns[i], now)
+                return state
+            self.bus.stats.implausible += 1
+            if attempt == attempts - 1:
+                j, speed = wrong
+                fastest = self._max_speed[j.id] / SPEED_MARGIN * 360.0 / ct.TICKS_PER_REV
+                raise CommunicationError(
+                    f"{j.label} on {self.bus.where}: its reading implies {speed:.0f}°/s since "
+                    f"the last trusted one, faster than it can turn ({fastest:.0f}°/s); "
+                    f"{attempts} readings refused as corrupt; check the cable, then "
+                    f"`gimbal doctor --port {self.bus.port_name}`"
+                )
+        raise AssertionError("unreachable")
+
+    def _parse(self, b: bytes) -> _Reading:
+        position = int.from_bytes(b[-4:], "little", signed=True)
+        wd = b[2] - 256 if b[2] & 0x80 else b[2]
+        if len(b) == 7:
+            return _Reading(b[0], b[1], wd, position)
+        velocity = int.from_bytes(b[-8:-4], "little", signed=True)
+        effort = int.from_bytes(b[3:5], "little", signed=True) if len(b) == 13 else 0
+        return _Reading(b[0], b[1], wd, position, velocity, effort)
+
+    def _check(self, state: Mapping[int, _Reading]) -> None:
+        """Hardware errors, torque that went off by itself, a tripped watchdog: each stops."""
+        for j in self.joints:
+            r = state[j.id]
+            if r.hardware_error:
+                self._hardware_fault(j, r.hardware_error)
+        for j in self.joints:
+            r = state[j.id]
+            if j.id in self._holding and not r.torque:
+                raise HardwareFaultError(
+                    f"{j.label} on {self.bus.port_name}: torque went off by itself: the servo "
+                    "rebooted (a dip in its supply, a loose cable) and its ring is limp; check "
+                    "the supply and the cable, then run again (its turns are restored from the "
+                    "saved state)"
+                )
+            if self._armed and r.watchdog == ct.WATCHDOG_TRIPPED:
+                silence = time.monotonic() - self.bus.last_traffic
+                raise CommunicationError(
+                    f"{j.label}: the Bus Watchdog tripped: this host sent nothing for more than "
+                    f"{self.watchdog_units * 20} ms (last gap {silence * 1e3:.0f} ms), so the "
+                    "servo stopped and refuses goals; run again (connecting clears it); if it "
+                    "recurs, lower --rate or find what stalls the host"
+                )
+
+    def _implausible(self, state: Mapping[int, _Reading]) -> tuple[ServoJoint, float] | None:
+        """The first joint whose reading implies more than its fastest speed since the last
+        trusted reading, with that speed [°/s]; None when all are plausible."""
+        now = time.monotonic()
+        for j in self.joints:
+            last = self._trusted.get(j.id)
+            if last is None:
+                continue
+            moved = abs(state[j.id].position + self._turns[j.id] - last[0])
+            dt = now - last[1]
+            if moved > self._max_speed[j.id] * dt + SLACK_TICKS:
+                return j, moved * 360.0 / ct.TICKS_PER_REV / max(dt, 1e-6)
+        return None
+
+    def check_hardware_errors(self) -> None:
+        """Read Hardware Error Status(70) of every servo; raise HardwareFaultError naming the
+        first servo with bits set (at connect; the tick's read carries it afterwards)."""
         status, _ = self.bus.sync_read(
-            self.ids, self._labels, *_HARDWARE_ERROR, "Hardware Error Status", fast=self.fast_read
+            self.ids, self._labels, *_HARDWARE_ERROR, "Hardware Error Status", fast=False
         )
         for j in self.joints:
             bits = status[j.id] & 0xFF
             if bits:
-                names = ", ".join(ct.decode_hardware_error(bits, j.spec))
-                raise HardwareFaultError(
-                    f"{j.label} on {self.bus.port_name}: hardware error: {names} (Hardware "
-                    f"Error Status 0x{bits:02X}); the servo latched it and its Shutdown bits "
-                    f"switch torque off: remove the cause (load, supply, heat), then "
-                    f"`gimbal reboot {j.id}` clears it"
-                )
+                self._hardware_fault(j, bits)
 
-    def _check_watchdog(self) -> None:
-        """After a silence longer than the watchdog time, ask whether it tripped: then the
-        servos stopped and refuse goals, and the run cannot go on."""
-        if not self._armed:
-            return
-        silence = time.monotonic() - self.bus.last_traffic
-        if silence < 0.8 * self._watchdog_s:
-            return
-        for j in self.joints:
-            value, _ = self.bus.read(j.id, j.spec, "Bus_Watchdog", j.label)
-            if value == ct.WATCHDOG_TRIPPED:
-                raise CommunicationError(
-                    f"{j.label}: the Bus Watchdog tripped: this host sent nothing for "
-                    f"{silence * 1e3:.0f} ms (limit {self.watchdog_units * 20} ms), so the servo "
-                    "stopped and refuses goals; run again (connecting clears it); if it recurs, "
-                    "lower --rate or find what stalls the host"
-                )
+    def _hardware_fault(self, j: ServoJoint, bits: int) -> None:
+        names = ", ".join(ct.decode_hardware_error(bits, j.spec))
+        raise HardwareFaultError(
+            f"{j.label} on {self.bus.port_name}: hardware error: {names} (Hardware Error Status "
+            f"0x{bits:02X}); the servo latched it and its Shutdown bits switch torque off: "
+            f"remove the cause (load, supply, heat), then `gimbal reboot {j.id}` clears it"
+        )
 
     # -- stopping --------------------------------------------------------------------------
 
     def _stop(self, clean: bool) -> None:
         """Hold where the joints are (on an error; a clean exit keeps the last goal), wait
-        until they stop, then torque per ``on_exit``; disarm on a clean exit.
+        until they stop, then torque per ``on_exit``; disarm on a clean exit; save the turns.
 
         Best effort per servo: a silent servo must not keep the others from stopping. The first
         failure is re-raised at the end (the caller drops it when leaving on an error)."""
         bus = self.bus
         if bus.dead or bus._port is None:
             return
+        bus.reset()  # an interrupted transaction must not block the stop
         first: GimbalError | None = None
         quick = 0 if not clean else None  # on a fault, do not spend the retry budget again
         if self._torque:
             try:
-                # After a fault or Ctrl-C the goal becomes where the joints are; after a normal
-                # end the last goal was planned (the tour's end, at rest): let it be reached.
-                held = self._present(quick) if clean else self._hold(quick)
+                if not clean:
+                    self._hold(quick)
                 if self.on_exit == "release":
-                    self._wait_stopped(held, quick)
+                    self._wait_stopped(quick)
             except GimbalError as err:
                 first = first or err
         for j in self.joints:
@@ -1125,127 +843,51 @@ class DynamixelBackend:
                 break
         if self.on_exit == "release":
             self._torque = False
+            self._holding.clear()
         self._armed = self._armed and not clean
+        self._save_turns()
         if first is not None:
             raise first
 
-    def _hold(self, retries: int | None) -> dict[int, int]:
-        """Goal := present position; per servo if the group read fails."""
-        try:
-            present = self._present(retries)
-        except CommunicationError:
-            if self.bus.dead:
-                raise
-            present = {}
+    def _hold(self, retries: int | None) -> None:
+        """Goal := where each joint is, from a trusted reading; a servo without one keeps its
+        last goal (planned, near where it is), never a goal from an untrusted reading."""
+        goal: dict[int, int] = {}
+        with contextlib.suppress(CommunicationError):
+            blocks, _ = self.bus.sync_read(
+                self.ids, self._labels, ct.INDIRECT_DATA_BASE, len(self._block), "the hold",
+                fast=self.fast_read, retries=retries, raw=True,
+            )  # fmt: skip
+            state = {i: self._parse(b) for i, b in blocks.items()}
+            now = time.monotonic()
             for j in self.joints:
-                with contextlib.suppress(CommunicationError):
-                    present[j.id] = self.bus.read(j.id, j.spec, "Present_Position", j.label, 0)[0]
-            if not present:
-                raise
-        goal = {
-            j.id: min(j.hi_tick, max(j.lo_tick, present[j.id]))
-            for j in self.joints
-            if j.id in present
-        }
-        self.bus.sync_write(*_GOAL_POSITION, goal, "Goal Position (hold)")
-        self._goal.update(goal)
-        return present
+                r = state[j.id]
+                last = self._trusted.get(j.id)
+                true = r.position + self._turns[j.id]
+                if last is None or not r.torque:
+                    continue  # rebooted, or never trusted: its reading says nothing of turns
+                if abs(true - last[0]) > self._max_speed[j.id] * (now - last[1]) + SLACK_TICKS:
+                    self.bus.stats.implausible += 1
+                    continue
+                self._trusted[j.id] = (true, now)
+                goal[j.id] = min(j.hi_tick, max(j.lo_tick, r.position))
+        if self.bus.dead:
+            raise CommunicationError(f"port {self.bus.port_name} vanished: no hold was sent")
+        if goal:
+            self.bus.sync_write(*_GOAL_POSITION, goal, "Goal Position (hold)")
+            self._goal.update(goal)
 
-    def _wait_stopped(self, last: dict[int, int], retries: int | None) -> None:
+    def _wait_stopped(self, retries: int | None) -> None:
         """Wait (up to ``settle_timeout``) until no servo moves by more than a tick per read."""
         deadline = time.monotonic() + self.settle_timeout
-        ids = [i for i in self.ids if i in last]
-        if len(ids) != len(self.ids):
-            return  # a servo is silent: stopping is all that can be done
+        last: dict[int, int] | None = None
         while time.monotonic() < deadline:
-            time.sleep(0.02)
-            now = self._present(retries)
-            if all(abs(now[i] - last[i]) <= 1 for i in ids):
+            try:
+                state = self._read_state(retries)
+            except GimbalError:
+                return  # a servo is silent or faulty: stopping is all that can be done
+            now = {i: r.position for i, r in state.items()}
+            if last is not None and all(abs(now[i] - last[i]) <= 1 for i in now):
                 return
             last = now
-
-
-# --- tools for `gimbal doctor` / `gimbal reboot` -------------------------------------------
-
-
-@dataclass(frozen=True)
-class ServoInfo:
-    """One servo found on the bus."""
-
-    id: int
-    baudrate: int
-    model_number: int
-    model: str | None  # None when the model number is not one of control_table.MODELS
-    firmware: int
-    voltage: float | None  # [V]
-    temperature: int | None  # [°C]
-    hardware_error: int | None  # Hardware Error Status bits
-    hardware_error_names: tuple[str, ...] = ()
-
-
-def scan(port: str, baudrates: Sequence[int], *, sdk: Sdk = REAL_SDK) -> list[ServoInfo]:
-    """Broadcast-ping ``port`` at each baud rate; read voltage, temperature and hardware error
-    status of every servo of a known model. CommunicationError if the port cannot be opened."""
-    found: list[ServoInfo] = []
-    for baud in baudrates:
-        bus = Bus(port, baud, sdk=sdk, retries=1)
-        bus.open()
-        try:
-            for dxl_id, (number, fw) in sorted(bus.broadcast_ping().items()):
-                spec = ct.MODELS_BY_NUMBER.get(number)
-                volt = temp = hw = None
-                names: tuple[str, ...] = ()
-                if spec is not None:
-                    with contextlib.suppress(CommunicationError):
-                        volt = bus.read(dxl_id, spec, "Present_Input_Voltage")[0] * 0.1
-                        temp = bus.read(dxl_id, spec, "Present_Temperature")[0]
-                        hw = bus.read(dxl_id, spec, "Hardware_Error_Status")[0]
-                        names = ct.decode_hardware_error(hw, spec)
-                found.append(ServoInfo(dxl_id, baud, number, spec.name if spec else None, fw,
-                                       volt, temp, hw, names))  # fmt: skip
-        finally:
-            bus.close()
-    return found
-
-
-def reboot(port: str, baudrate: int, dxl_id: int, *, sdk: Sdk = REAL_SDK,
-           timeout: float = 2.0) -> ServoInfo:  # fmt: skip
-    """Reboot servo ``dxl_id`` (clears a latched hardware error; torque comes up off) and wait
-    until it answers a ping again; returns what it reports afterwards."""
-    bus = Bus(port, baudrate, sdk=sdk, retries=1)
-    bus.open()
-    try:
-        model, result, _ = bus.ping(dxl_id)
-        if result != COMM_SUCCESS:
-            raise BusTimeoutError(
-                f"servo {dxl_id} did not answer a ping on {bus.where} "
-                f"({bus._result_text(result)}); `gimbal doctor --port {port}` scans for servos"
-            )
-        result, error = bus.reboot(dxl_id)
-        if result != COMM_SUCCESS or error & 0x7F:
-            why = bus._result_text(result) if result != COMM_SUCCESS else status_error_text(error)
-            raise CommunicationError(
-                f"servo {dxl_id} on {bus.where}: reboot failed ({why}); power-cycle it"
-            )
-        deadline = time.monotonic() + timeout
-        while True:
-            time.sleep(0.05)  # the servo is silent while it boots (about half a second on X)
-            model, result, _ = bus.ping(dxl_id, retries=0)
-            if result == COMM_SUCCESS:
-                break
-            if time.monotonic() > deadline:
-                raise BusTimeoutError(
-                    f"servo {dxl_id} on {bus.where} did not answer within {timeout} s after the "
-                    "reboot; power-cycle it"
-                )
-        spec = ct.MODELS_BY_NUMBER.get(model)
-        hw = None
-        names: tuple[str, ...] = ()
-        if spec is not None:
-            hw = bus.read(dxl_id, spec, "Hardware_Error_Status")[0]
-            names = ct.decode_hardware_error(hw, spec)
-        fw = bus.read(dxl_id, spec, "Firmware_Version")[0] if spec else 0
-        return ServoInfo(dxl_id, baudrate, model, spec.name if spec else None, fw, None, None,
-                         hw, names)  # fmt: skip
-    finally:
-        bus.close()
+            time.sleep(0.02)

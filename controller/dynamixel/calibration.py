@@ -2,7 +2,7 @@
 
 Usage::
 
-    from controller.calibration import ServoReader, calibrate_joint, edit_config_text
+    from controller.dynamixel.calibration import ServoReader, calibrate_joint, edit_config_text
 
     with ServoReader(cfg, port="/dev/ttyUSB0") as reader:  # pings, torque off: rings turn freely
         zero = reader.ticks(cfg.joints[0])             # the outer ring held at its zero pose
@@ -10,7 +10,7 @@ Usage::
     cal = calibrate_joint(0, cfg.joints[0], zero, turned)  # JointCalibration(sign, offset_deg)
     new_text = edit_config_text(old_text, [cal])       # only the offset_deg / sign lines change
 
-The map (issue 5, ``controller.dynamixel``): θ = sign · (ticks − 2048) · 2π/4096 − offset.
+The map (``controller.dynamixel.backend``): θ = sign · (ticks − 2048) · 2π/4096 − offset.
 
 - **sign** is +1 when turning the ring by hand in its positive direction (right-hand rule about
   the joint's configured axis: counter-clockwise seen from the axis' tip) raises the servo's
@@ -39,7 +39,7 @@ from typing import Protocol, Self
 
 from controller import control_table as ct
 from controller.config import GimbalConfig, JointConfig, parse_config
-from controller.dynamixel import COMM_SUCCESS, REAL_SDK, Bus, Sdk
+from controller.dynamixel.bus import COMM_SUCCESS, REAL_SDK, Bus, Sdk
 from controller.errors import CommunicationError, ConfigError
 
 #: A hand turn smaller than this is not trusted to tell the direction [deg].

@@ -3,8 +3,8 @@ the controller believes? (Prompts in ``controller.commands.check``.)
 
 Usage::
 
-    from controller.convention_check import check_conventions
-    from controller.dynamixel import DynamixelBackend
+    from controller.dynamixel.convention_check import check_conventions
+    from controller.dynamixel.backend import DynamixelBackend
 
     with DynamixelBackend(cfg, period=0.01, port="/dev/ttyUSB0") as backend:
         rows = check_conventions(backend, cfg, angle_deg=10, observer=None)
@@ -185,9 +185,13 @@ def check_conventions(
         speed = min(math.radians(speed_deg_s), 0.5 * j.max_velocity)
         accel = 0.5 * j.max_acceleration
         if observer is not None:
-            observer.watch(step)
+            with backend.keep_alive():  # a person reads the prompt: the watchdog stays fed
+                observer.watch(step)
         moved = _move(backend, start, tuple(target), speed, accel, settle_s)  # type: ignore[arg-type]
-        seen = observer.saw(step) if observer is not None else None
+        seen = None
+        if observer is not None:
+            with backend.keep_alive():
+                seen = observer.saw(step)
         _move(backend, moved.position, start, speed, accel, settle_s)
         rows.append(_judge(cfg, gimbal, step, moved.position, seen, tolerance_deg))
     return rows

@@ -2,7 +2,7 @@
 
 Usage::
 
-    from controller.bus_tools import serial_ports, port_access, latency_timer
+    from controller.dynamixel.serial_port import serial_ports, port_access, latency_timer
 
     serial_ports()                         # [SerialPort(device='/dev/ttyUSB0', ...), ...]
     port_access("/dev/ttyUSB0")            # PortAccess(exists=True, readable=..., group='dialout')
@@ -26,6 +26,9 @@ from pathlib import Path
 SYSFS_USB_SERIAL = Path("/sys/bus/usb-serial/devices")
 #: Above this the doctor warns [ms].
 LATENCY_WARN_MS = 1
+#: Above this replies come later than the SDK's assumption (its LATENCY_TIMER, Linux's default)
+#: [ms]; the bus sizes its packet timeout from the real value, at a cost in rate.
+LATE_REPLY_MS = 16
 
 
 @dataclass(frozen=True)

@@ -1,9 +1,13 @@
-"""Renumbering new servos for ``gimbal setup`` (the prompts live in ``controller.commands.setup``).
+"""The bus tools of ``gimbal doctor``, ``gimbal reboot`` and ``gimbal setup`` (their prompts and
+printing live in ``controller.commands``).
 
 Usage::
 
     from controller.config import load_config
-    from controller.setup_tools import find_lone_servo, setup_servo
+    from controller.dynamixel.tools import find_lone_servo, reboot, scan, setup_servo
+
+    scan("/dev/ttyUSB0", [1_000_000])                      # [ServoInfo(id=1, ...), ...]
+    reboot("/dev/ttyUSB0", 1_000_000, 2)                   # clears a latched hardware error
 
     cfg = load_config("config/gimbal.toml")
     joint = cfg.joints[1]                                  # the middle joint: id 2
@@ -33,8 +37,21 @@ from dataclasses import dataclass
 
 from controller import control_table as ct
 from controller.config import JointConfig
-from controller.dynamixel import COMM_SUCCESS, REAL_SDK, Bus, Sdk, ServoInfo, scan
+from controller.dynamixel.bus import COMM_SUCCESS, REAL_SDK, Bus, Sdk, status_error_text
+from controller.dynamixel.turns import TurnStore, TurnsUnknownError, reconcile
 from controller.errors import BusTimeoutError, CommunicationError, ConfigError
+
+__all__ = [
+    "ALL_BAUDS",
+    "FACTORY_BAUD",
+    "ServoInfo",
+    "SetupResult",
+    "find_lone_servo",
+    "reboot",
+    "scan",
+    "scan_bauds",
+    "setup_servo",
+]
 
 #: Factory baud rate of X-series servos [bit/s].
 FACTORY_BAUD = 57_600
@@ -57,6 +74,119 @@ class SetupResult:
     return_delay_us: int  # Return Delay Time now [µs]
     changes: tuple[str, ...]  # what was written, e.g. "ID 1 -> 2"; empty if nothing differed
     was: ServoInfo  # the servo as found
+
+
+@dataclass(frozen=True)
+class ServoInfo:
+    """One servo found on the bus."""
+
+    id: int
+    baudrate: int
+    model_number: int
+    model: str | None  # None when the model number is not one of control_table.MODELS
+    firmware: int
+    voltage: float | None  # [V]
+    temperature: int | None  # [°C]
+    hardware_error: int | None  # Hardware Error Status bits
+    hardware_error_names: tuple[str, ...] = ()
+
+
+def scan(port: str, baudrates: Sequence[int], *, sdk: Sdk = REAL_SDK) -> list[ServoInfo]:
+    """Broadcast-ping ``port`` at each baud rate; read voltage, temperature and hardware error
+    status of every servo of a known model. CommunicationError if the port cannot be opened."""
+    found: list[ServoInfo] = []
+    for baud in baudrates:
+        bus = Bus(port, baud, sdk=sdk, retries=1)
+        bus.open()
+        try:
+            for dxl_id, (number, fw) in sorted(bus.broadcast_ping().items()):
+                spec = ct.MODELS_BY_NUMBER.get(number)
+                volt = temp = hw = None
+                names: tuple[str, ...] = ()
+                if spec is not None:
+                    with contextlib.suppress(CommunicationError):
+                        units = bus.read(dxl_id, spec, "Present_Input_Voltage")[0]
+                        volt = units * ct.VOLTAGE_UNIT_V
+                        temp = bus.read(dxl_id, spec, "Present_Temperature")[0]
+                        hw = bus.read(dxl_id, spec, "Hardware_Error_Status")[0]
+                        names = ct.decode_hardware_error(hw, spec)
+                found.append(ServoInfo(dxl_id, baud, number, spec.name if spec else None, fw,
+                                       volt, temp, hw, names))  # fmt: skip
+        finally:
+            bus.close()
+    return found
+
+
+def reboot(
+    port: str,
+    baudrate: int,
+    dxl_id: int,
+    *,
+    sdk: Sdk = REAL_SDK,
+    timeout: float = 2.0,
+    turns: TurnStore | None = None,
+) -> ServoInfo:
+    """Reboot servo ``dxl_id`` (clears a latched hardware error; torque comes up off) and wait
+    until it answers a ping again; returns what it reports afterwards.
+
+    A multi-turn servo forgets its turns in a reboot. With ``turns`` (the gimbal's store), its
+    true position is saved first (the reading reconciled with what was saved), so the next
+    connect restores it; a reading that disagrees with the store is left for that connect to
+    refuse."""
+    bus = Bus(port, baudrate, sdk=sdk, retries=1)
+    bus.open()
+    try:
+        model, result, _ = bus.ping(dxl_id)
+        if result != COMM_SUCCESS:
+            raise BusTimeoutError(
+                f"servo {dxl_id} did not answer a ping on {bus.where} "
+                f"({bus._result_text(result)}); `gimbal doctor --port {port}` scans for servos"
+            )
+        spec = ct.MODELS_BY_NUMBER.get(model)
+        if turns is not None and spec is not None:
+            _save_before_reboot(bus, spec, dxl_id, turns)
+        result, error = bus.reboot(dxl_id)
+        if result != COMM_SUCCESS or error & 0x7F:
+            why = bus._result_text(result) if result != COMM_SUCCESS else status_error_text(error)
+            raise CommunicationError(
+                f"servo {dxl_id} on {bus.where}: reboot failed ({why}); power-cycle it"
+            )
+        deadline = time.monotonic() + timeout
+        while True:
+            time.sleep(0.05)  # the servo is silent while it boots (about half a second on X)
+            model, result, _ = bus.ping(dxl_id, retries=0)
+            if result == COMM_SUCCESS:
+                break
+            if time.monotonic() > deadline:
+                raise BusTimeoutError(
+                    f"servo {dxl_id} on {bus.where} did not answer within {timeout} s after the "
+                    "reboot; power-cycle it"
+                )
+        spec = ct.MODELS_BY_NUMBER.get(model)
+        hw = None
+        names: tuple[str, ...] = ()
+        if spec is not None:
+            hw = bus.read(dxl_id, spec, "Hardware_Error_Status")[0]
+            names = ct.decode_hardware_error(hw, spec)
+        fw = bus.read(dxl_id, spec, "Firmware_Version")[0] if spec else 0
+        return ServoInfo(dxl_id, baudrate, model, spec.name if spec else None, fw, None, None,
+                         hw, names)  # fmt: skip
+    finally:
+        bus.close()
+
+
+def _save_before_reboot(bus: Bus, spec: ct.ModelSpec, dxl_id: int, turns: TurnStore) -> None:
+    """Save a multi-turn servo's true position before a reboot makes it forget its turns."""
+    mode = bus.read(dxl_id, spec, "Operating_Mode")[0]
+    if mode not in (ct.OperatingMode.EXTENDED_POSITION, ct.OperatingMode.CURRENT_BASED_POSITION):
+        return
+    reading = bus.read(dxl_id, spec, "Present_Position")[0]
+    saved = turns.load()
+    try:
+        true = reading + reconcile(saved.get(dxl_id), reading)
+    except TurnsUnknownError:
+        return  # the next connect refuses and says how to recover; do not overwrite the truth
+    turns.save({**saved, dxl_id: true})
 
 
 def scan_bauds(target_baud: int, extra: Sequence[int] = ()) -> list[int]:
