@@ -290,6 +290,25 @@ def test_a_ring_turned_while_unpowered_refuses_to_move(tmp_path):
                            r"left at 430.0°.*gimbal turns --set outer=DEG"):  # fmt: skip
             DynamixelBackend(cfg, 0.01, port=emu.port).__enter__()
         assert emu.value(1, "Torque_Enable") == 0
+        # The person looks: the ring is at 400° (its reading's 40° plus one turn). Said so, the
+        # next connect agrees and restores the turn.
+        assert main(["turns", "--config", str(GIMBAL_TOML), "--set", "outer=400", "--yes"]) == 0
+        with DynamixelBackend(cfg, 0.01, port=emu.port) as b:
+            assert math.degrees(b.read().position[0]) == pytest.approx(400, abs=0.1)
+
+
+def test_gimbal_turns_shows_refuses_and_forgets(tmp_path, capsys):
+    store = TurnStore.for_config(load_config(GIMBAL_TOML).source)
+    assert main(["turns", "--config", str(GIMBAL_TOML)]) == 0
+    assert "nothing saved yet" in capsys.readouterr().out
+    assert main(["turns", "--config", str(GIMBAL_TOML), "--set", "middle=10", "--yes"]) == 2
+    assert "JOINT one of outer, inner" in capsys.readouterr().err
+    assert main(["turns", "--config", str(GIMBAL_TOML), "--set", "outer=600", "--yes"]) == 2
+    assert "outside its range_deg [-540, 540]" in capsys.readouterr().err
+    assert main(["turns", "--config", str(GIMBAL_TOML), "--set", "outer=-90", "--yes"]) == 0
+    assert store.load() == {1: 2048 - 1024}
+    assert main(["turns", "--config", str(GIMBAL_TOML), "--forget", "--yes"]) == 0
+    assert store.load() == {}
 
 
 def test_reboot_saves_the_turns_first_so_the_next_connect_restores_them(tmp_path):

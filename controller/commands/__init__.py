@@ -13,8 +13,8 @@ from typing import TextIO
 
 #: Modules under controller.commands, in the order ``gimbal --help`` lists them.
 COMMANDS = (
-    "run", "emulate", "doctor", "setup", "calibrate", "check", "reboot", "lesson", "compose",
-    "replay", "bench",
+    "run", "emulate", "doctor", "setup", "calibrate", "check", "reboot", "turns", "lesson",
+    "compose", "replay", "bench",
 )  # fmt: skip
 
 
