@@ -106,9 +106,15 @@ def run_tour(
         meta["supply_voltages_v"] = device.supply_voltages
         meta["goal_lead_s"] = lead
         with RunLog(log_path, meta, extra=cfg.extra_readings) as run_log:
-            result = execute(
-                trajectory, device, gimbal, run_log, lead, settle, progress, on_tick=on_tick
-            )
+            try:
+                result = execute(
+                    trajectory, device, gimbal, run_log, lead, settle, progress, on_tick=on_tick
+                )
+            finally:
+                # The bus' own account (retries, strays, drains, ...), also of a run that failed.
+                link = getattr(device, "link_stats", None)
+                if link is not None:
+                    run_log.meta["link"] = link
     plot_path = None
     if plot is not None:
         from controller.plots import plot_run

@@ -131,6 +131,10 @@ def test_a_single_corrupt_reply_within_the_budget_is_survived(emu, tmp_path, cap
     assert emu.stats.corrupted >= 2
     meta = json.loads(log.with_suffix(".csv.json").read_text())
     assert meta["ended"]["status"] == "ok"
+    # The sidecar has the bus' own account: every bad CRC the emulator sent was seen and retried.
+    link = meta["link"]
+    assert link["corrupt"] == emu.stats.corrupted and link["retries"] >= link["corrupt"]
+    assert link["latency_timer_from"] == "assumed" and link["fast_sync_read"] is True
 
 
 @pytest.mark.watchdog

@@ -561,6 +561,18 @@ class DynamixelBackend:
         return self._torque
 
     @property
+    def link_stats(self) -> dict[str, object]:
+        """The bus' counters (transactions, retries, timeouts, corrupt, strays, drains, ...),
+        the latency timer it sized its timeouts from, and the read mode, for the run's log."""
+        return {
+            **self.bus.stats.as_dict(),
+            "latency_timer_ms": self.bus.latency_ms,
+            "latency_timer_from": self.bus.latency_source,
+            "fast_sync_read": self.fast_read,
+            "turn_offsets_ticks": {str(k): v for k, v in self._turns.items() if v},
+        }
+
+    @property
     def turn_offsets(self) -> Mapping[int, int]:
         """Ticks added to each servo's reading: the turns it forgot, restored."""
         return dict(self._turns)
