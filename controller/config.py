@@ -45,6 +45,9 @@ ON_EXIT = ("release", "hold")
 #: Servo baud rates the host can use: the X series' rates except 4.5 Mbps, which
 #: dynamixel-sdk's PortHandler cannot set (its getCFlagBaud has no such rate).
 HOST_BAUD_RATES = tuple(sorted(b for b in control_table.BAUD_RATES.values() if b != 4_500_000))
+#: ``[control] max_tracking_error_deg`` unless set [°]: ten times the largest per-joint error
+#: of a shipped tour on the model (0.9°), and far below what a blocked or limp joint reaches.
+DEFAULT_MAX_TRACKING_ERROR_DEG = 10.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -92,6 +95,8 @@ class GimbalConfig:
     sim: SimConfig
     #: What each tick reads besides position: "velocity", "effort" (logged when read).
     read: tuple[str, ...] = ("position",)
+    #: How far [rad] a joint may be from the plan before the loop stops the run (TrackingError).
+    max_tracking_error: float = math.radians(DEFAULT_MAX_TRACKING_ERROR_DEG)
 
     @property
     def extra_readings(self) -> tuple[str, ...]:
@@ -127,7 +132,7 @@ def parse_config(data: Mapping[str, Any], source: str = "<string>") -> GimbalCon
     check_keys(gimbal, ("name",), f"{source}: [gimbal]")
     control = table(data.get("control", {}), source, "control", "a table")
     where = f"{source}: [control]"
-    check_keys(control, ("rate_hz", "on_exit", "read"), where)
+    check_keys(control, ("rate_hz", "on_exit", "read", "max_tracking_error_deg"), where)
     rate = _positive(control.get("rate_hz", 100), where, "rate_hz", "a rate in Hz, 1 to 1000")
     if not 1 <= rate <= 1000:
         raise wrong(where, "rate_hz", "a rate in Hz, 1 to 1000", control["rate_hz"])
@@ -135,6 +140,12 @@ def parse_config(data: Mapping[str, Any], source: str = "<string>") -> GimbalCon
     if on_exit not in ON_EXIT:
         raise wrong(where, "on_exit", " or ".join(f'"{v}"' for v in ON_EXIT), on_exit)
     read = _readings(control.get("read", ["position"]), where)
+    tracking = _positive(
+        control.get("max_tracking_error_deg", DEFAULT_MAX_TRACKING_ERROR_DEG),
+        where,
+        "max_tracking_error_deg",
+        "an angle > 0 [°]",
+    )
     limits = table(data.get("limits", {}), source, "limits", "a table")
     where = f"{source}: [limits]"
     check_keys(limits, ("max_angular_velocity_deg_s", "max_angular_acceleration_deg_s2"), where)
@@ -183,6 +194,7 @@ def parse_config(data: Mapping[str, Any], source: str = "<string>") -> GimbalCon
         ),
         joints=parsed,  # type: ignore[arg-type]
         read=read,
+        max_tracking_error=math.radians(tracking),
         dynamixel=DynamixelConfig(
             port=string(dyn.get("port", "/dev/ttyUSB0"), f"{source}: [dynamixel]", "port"),
             baudrate=int(baud),

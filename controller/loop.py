@@ -4,7 +4,8 @@ Usage::
 
     traj = plan(tour, limits, gimbal, start_joints=backend.read().position)
     with RunLog(path, meta) as log:
-        result = execute(traj, backend, gimbal, log, lead=session.lead_for(cfg))
+        result = execute(traj, backend, gimbal, log, lead=session.lead_for(cfg),
+                         tracking=TrackingGuard.from_config(cfg))
 
 One tick at loop time t (the backend's clock, one ``period`` apart):
 
@@ -16,19 +17,25 @@ One tick at loop time t (the backend's clock, one ``period`` apart):
 3. compare the reading with the plan at t: ``err`` = geodesic angle between planned and
    achieved orientation (q ≡ −q respected), for the best measurement there is (payload sensor
    in sim, FK of the measured joints on hardware), and for FK of the joints alone; add it to
-   the segment's statistics and write the log row.
+   the segment's statistics and write the log row; then the tracking guard: a joint whose
+   measured angle is more than ``[control] max_tracking_error_deg`` from its planned angle at
+   t (``meas_i`` vs ``plan_i`` in the log) stops the run with a ``TrackingError``.
 
 Step 3 and the next plan sample run at the start of the next tick, before its reading: the
 Dynamixel backend sends its Sync Read as a tick begins, so this work overlaps the servos'
 replies on the bus, and nothing but the goal's write stands between a reading and the next
-instruction. A run that stops still records its last reading.
+instruction. A run that stops still records its last reading. So the guard sees a reading one
+period after it was taken, with one more goal sent: a joint stopped by hand trips it one
+tick (10 ms at 100 Hz) after it strays past the limit.
 
 The loop begins only where the plan begins: the present joints must equal the plan's start
 (plan from ``backend.read()``), and torque is enabled with the goal at the present position.
 Ctrl-C, and any fault a backend reports as a ``GimbalError`` (no reply, a hardware error, the
-port gone), stop it deliberately: the goal is set to where the joints are (if the bus still
-answers), the log is completed with how the run ended, and the exception goes on to the caller,
-whose backend context handles the torque.
+port gone), or the tracking guard's ``TrackingError``, stop it deliberately: the goal is set to
+where the joints are (if the bus still answers), the log is completed with how the run ended
+(the row of the tick that tripped the guard included, and the sidecar's ``reason``), and the
+exception goes on to the caller, whose backend context handles the torque. The same code runs
+for every backend: the guard needs nothing but the positions ``read()`` returns.
 """
 
 from __future__ import annotations
@@ -40,7 +47,8 @@ from dataclasses import dataclass
 
 from controller import control_table, scalar
 from controller.backend import Backend, Joints, JointState
-from controller.errors import GimbalError
+from controller.config import DEFAULT_MAX_TRACKING_ERROR_DEG, GimbalConfig
+from controller.errors import GimbalError, TrackingError
 from controller.gimbal import Gimbal
 from controller.planner import Tick, Trajectory
 from controller.runlog import RunLog
@@ -66,6 +74,57 @@ def servo_lag(model: str, supply_voltage: float | None = None, p_gain: int | Non
     ticks_per_rad = control_table.TICKS_PER_REV / (2 * math.pi)
     full_scale, divisor = control_table.PWM_FULL_SCALE, control_table.POSITION_P_GAIN_DIVISOR
     return full_scale * divisor / (gain * ticks_per_rad * omega0)
+
+
+@dataclass(frozen=True, slots=True)
+class TrackingGuard:
+    """How far [rad] each joint may be from its planned angle before the loop stops the run.
+
+    ``names`` and ``servos`` (outer to inner) and ``source`` (the config file) are for the
+    message. Build it with :meth:`from_config`; the default is the config's default limit.
+    """
+
+    limit: float = math.radians(DEFAULT_MAX_TRACKING_ERROR_DEG)
+    names: tuple[str, str, str] = ("outer", "middle", "inner")
+    servos: tuple[int, int, int] | None = None
+    source: str = "the gimbal config"
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.limit) and self.limit > 0):
+            raise ValueError(f"limit: expected an angle > 0 [rad], got {self.limit!r}")
+
+    @classmethod
+    def from_config(cls, cfg: GimbalConfig) -> TrackingGuard:
+        """``[control] max_tracking_error_deg`` of ``cfg``, with its joints' names and ids."""
+        a, b, c = cfg.joints
+        return cls(cfg.max_tracking_error, (a.name, b.name, c.name), (a.id, b.id, c.id), cfg.source)
+
+    def error(self, t: float, measured: Joints, planned: Joints) -> TrackingError:
+        """The ``TrackingError`` for the reading ``measured`` at loop time ``t`` [s] against the
+        plan's joints there: names the joint furthest out (all angles [rad])."""
+        i = max(range(3), key=lambda j: _distance(measured[j] - planned[j]))
+        meas, want = math.degrees(measured[i]), math.degrees(planned[i])
+        limit = math.degrees(self.limit)
+        servo = f" (servo {self.servos[i]})" if self.servos is not None else ""
+        n = _decimals(limit)
+        return TrackingError(
+            f"tracking: joint {self.names[i]}{servo} at {meas:.{n}f}°, the plan has {want:.{n}f}° "
+            f"({abs(meas - want):.{n}f}° apart, limit {limit:g}°) {t:.2f} s into the run; stopped "
+            "and holding: check for a blocked ring, or a servo that lost torque or rebooted "
+            "(gimbal check moves each joint alone); if the gimbal is just slow, raise [control] "
+            f"max_tracking_error_deg in {self.source}",
+            joint=self.names[i], t=t, measured_deg=meas, planned_deg=want, limit_deg=limit,
+        )  # fmt: skip
+
+
+def _decimals(limit_deg: float) -> int:
+    """Decimals that show an angle to a tenth of ``limit_deg`` or better (1 for 10°)."""
+    return max(1, 2 - math.floor(math.log10(limit_deg)))
+
+
+def _distance(d: float) -> float:
+    """|d|, with nan as the furthest (a reading that is no number is off the plan)."""
+    return math.inf if math.isnan(d) else abs(d)
 
 
 @dataclass(frozen=True)
@@ -133,8 +192,8 @@ class _Tracker:
     """Errors, per-segment statistics and the log row of each reading (plain floats)."""
 
     __slots__ = (
-        "effort", "first", "fk_max", "forward", "log", "measure", "previous", "rate", "segments",
-        "velocity",
+        "effort", "first", "fk_max", "forward", "guard", "limit", "log", "measure", "previous",
+        "rate", "segments", "velocity",
     )  # fmt: skip
 
     def __init__(
@@ -144,8 +203,11 @@ class _Tracker:
         log: RunLog | None,
         period: float,
         start: Joints,
+        guard: TrackingGuard,
     ) -> None:
         self.segments = [_Stats() for _ in trajectory.segments]
+        self.guard = guard
+        self.limit = guard.limit
         self.fk_max = 0.0
         self.first = True
         self.log = log
@@ -160,12 +222,14 @@ class _Tracker:
 
     def record(self, t: float, state: JointState, plan: Tick, goal: Joints) -> None:
         """One tick: the reading ``state`` at loop time ``t`` against the ``plan`` there, and the
-        ``goal`` that was written after it."""
+        ``goal`` that was written after it. Raises ``TrackingError`` after the row is written
+        if a joint is further than the guard's limit from the plan."""
         q_fk = self.forward(state.position)
         achieved = state.payload if state.payload is not None else q_fk
         err = math.degrees(scalar.angle(plan.q, achieved))
         fk_err = math.degrees(scalar.angle(plan.q, q_fk))
         p0, p1, p2 = state.position
+        n0, n1, n2 = plan.joints
         if self.first:  # no speed yet, and the first reading is where the plan starts
             self.first = False
         else:
@@ -178,7 +242,6 @@ class _Tracker:
         if fk_err > self.fk_max:
             self.fk_max = fk_err
         if self.log is not None:
-            n0, n1, n2 = plan.joints
             row = (
                 t, *plan.q, *achieved, err, *q_fk, fk_err,
                 goal[0] * DEG, goal[1] * DEG, goal[2] * DEG, p0 * DEG, p1 * DEG, p2 * DEG,
@@ -191,6 +254,10 @@ class _Tracker:
                 e = state.effort or _MISSING
                 row += (e[0] * 100.0, e[1] * 100.0, e[2] * 100.0)
             self.log.row(row)
+        # Written so that nan (no number read) trips it too.
+        lim = self.limit
+        if not (-lim <= p0 - n0 <= lim and -lim <= p1 - n1 <= lim and -lim <= p2 - n2 <= lim):
+            raise self.guard.error(t, state.position, plan.joints)
 
 
 def execute(
@@ -202,12 +269,15 @@ def execute(
     settle: float = 0.5,
     progress: Callable[[float, float], None] | None = None,
     on_tick: Callable[[JointState], None] | None = None,
+    tracking: TrackingGuard = TrackingGuard(),
 ) -> RunResult:
     """Run ``trajectory`` on an entered ``backend``; see the module docstring.
 
     ``settle`` [s] keeps the loop running at the final pose after the plan ends; ``progress``
     is called now and then with (t, total) for a progress display; ``on_tick`` after every
     tick with that tick's reading (to record video, or mirror the joints in a viewer).
+    ``tracking`` is the tracking guard, ``TrackingGuard.from_config(cfg)`` for the config's
+    ``[control] max_tracking_error_deg``; without it, that key's default (10°).
     """
     period = backend.period
     state = backend.read()
@@ -222,7 +292,7 @@ def execute(
     total = trajectory.duration + settle
     ticks = math.ceil(total / period) + 1
     lead0, lead1, lead2 = lead
-    tracker = _Tracker(trajectory, gimbal, log, period, state.position)
+    tracker = _Tracker(trajectory, gimbal, log, period, state.position, tracking)
     status = "ok"
     k = 0
     t = 0.0
@@ -256,22 +326,40 @@ def execute(
         _hold_here(backend)
         if log is not None:
             if taken is not None:  # the last reading, taken before the stop
-                tracker.record(*taken)
+                with contextlib.suppress(TrackingError):  # the stop is the news, not this
+                    tracker.record(*taken)
             log.finish("stopped", at=t, ticks=k, reason="interrupted (Ctrl-C or SIGTERM)")
         raise
     except GimbalError as error:
-        # A fault (no reply, a hardware error, the port gone): stop where the joints are, if the
-        # bus still answers, and leave the rest (torque) to the backend's exit.
+        # A fault (no reply, a hardware error, the port gone, the tracking guard): stop where the
+        # joints are, if the bus still answers, and leave the rest (torque) to the backend's exit.
         _hold_here(backend)
         if log is not None:
-            if taken is not None:
-                tracker.record(*taken)
-            log.finish("fault", at=t, ticks=k, error=str(error))
+            # A TrackingError comes from record(), which wrote the row of ``taken`` first.
+            if taken is not None and not isinstance(error, TrackingError):
+                with contextlib.suppress(TrackingError):  # the fault is the news, not this
+                    tracker.record(*taken)
+            log.finish("fault", at=t, ticks=k, error=str(error), **_why(error))
         raise
     result = _result(status, k + 1, t, trajectory, tracker.segments, tracker.fk_max, backend)
     if log is not None:
         log.finish(status, result=result)
     return result
+
+
+def _why(error: GimbalError) -> dict[str, object]:
+    """What the sidecar says about a fault beyond its message: the tracking guard's figures."""
+    if not isinstance(error, TrackingError):
+        return {}
+    apart, n = abs(error.measured_deg - error.planned_deg), _decimals(error.limit_deg)
+    return {
+        "reason": f"tracking error: joint {error.joint} {apart:.{n}f}° from the plan "
+        f"(limit {error.limit_deg:g}°) at t = {error.t:.2f} s",
+        "tracking": {
+            "joint": error.joint, "t": error.t, "measured_deg": error.measured_deg,
+            "planned_deg": error.planned_deg, "limit_deg": error.limit_deg,
+        },
+    }  # fmt: skip
 
 
 def _hold_here(backend: Backend) -> None:
