@@ -22,7 +22,7 @@ from typing import Any
 from controller.backend import JointState
 from controller.backends import open_backend
 from controller.config import DEFAULT_CONFIG, GimbalConfig, load_config
-from controller.loop import RunResult, execute, servo_lag
+from controller.loop import RunResult, TrackingGuard, execute, servo_lag
 from controller.planner import Trajectory, plan
 from controller.runlog import RunLog
 from controller.tour import Tour, load_tour
@@ -108,8 +108,9 @@ def run_tour(
         with RunLog(log_path, meta, extra=cfg.extra_readings) as run_log:
             try:
                 result = execute(
-                    trajectory, device, gimbal, run_log, lead, settle, progress, on_tick=on_tick
-                )
+                    trajectory, device, gimbal, run_log, lead, settle, progress,
+                    on_tick=on_tick, tracking=TrackingGuard.from_config(cfg),
+                )  # fmt: skip
             finally:
                 # The bus' own account (retries, strays, drains, ...), also of a run that failed.
                 link = getattr(device, "link_stats", None)

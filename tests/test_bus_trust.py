@@ -154,7 +154,8 @@ def test_an_implausible_reading_is_read_again_not_used():
     with Emulator() as emu, DynamixelBackend(cfg, 0.01, port=emu.port, fast_read=False) as b:
         b.enable_torque()
         before = b.read().position
-        block = bytes((1, 0, 0)) + (100_000).to_bytes(4, "little", signed=True)
+        # The tick's block with [control] read = ["position"]: Torque Enable, Present Position.
+        block = bytes((1,)) + (100_000).to_bytes(4, "little", signed=True)
         emu.inject_noise(status_packet(1, 0, block))
         after = b.read().position
         assert after == pytest.approx(before, abs=2 * 2 * math.pi / 4096)

@@ -103,6 +103,5 @@ def test_a_pause_without_keep_alive_trips_the_watchdog_and_is_named(tmp_path):
     with EmulatorProcess([]) as emu, DynamixelBackend(cfg, 0.01, port=emu.port) as b:
         b.enable_torque()
         time.sleep(0.4)
-        b.tick()
-        with pytest.raises(CommunicationError, match=r"Bus Watchdog tripped"):
-            b.read()
+        with pytest.raises(CommunicationError, match=r"Bus Watchdog tripped.*sent nothing for"):
+            b.tick()

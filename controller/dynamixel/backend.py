@@ -57,7 +57,7 @@ import time
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from types import TracebackType
-from typing import Self
+from typing import NamedTuple, Self
 
 from controller import control_table as ct
 from controller.backend import Joints, JointState
@@ -166,13 +166,10 @@ def _joint_values(values: Joints, name: str) -> Joints:
     return a, b, c
 
 
-@dataclass(frozen=True, slots=True)
-class _Reading:
+class _Reading(NamedTuple):
     """One servo's part of the tick's Sync Read (raw units)."""
 
     torque: int
-    hardware_error: int
-    watchdog: int
     position: int  # [ticks], the servo's own count
     velocity: int = 0  # [0.229 rev/min]
     effort: int = 0  # Present Load [0.1 %] or Present Current [its unit]
@@ -295,10 +292,11 @@ class DynamixelBackend:
     # -- layout ----------------------------------------------------------------------------
 
     def _block_layout(self) -> tuple[int, ...]:
-        """The tick's items, byte by byte, as Indirect Address values: Torque Enable, Hardware
-        Error Status, Bus Watchdog, (Present Load/Current), (Present Velocity), Present
-        Position. Its last four bytes are the position, so the order never changes the parse."""
-        items = ["Torque_Enable", "Hardware_Error_Status", "Bus_Watchdog"]
+        """The tick's items, byte by byte, as Indirect Address values: Torque Enable, (Present
+        Load/Current), (Present Velocity), Present Position. Its last four bytes are the
+        position, so the order never changes the parse. Hardware errors need no byte: every
+        status packet's Alert bit says one is latched (then it is read by name)."""
+        items = ["Torque_Enable"]
         if self.reads_effort:
             items.append("Present_Load_Or_Current")
         if self.reads_velocity or self.reads_effort:
@@ -664,8 +662,9 @@ class DynamixelBackend:
             f"{j.label}: goal {self._deg(j, tick)}° is {abs(tick - near) * per_tick:.1f}° from "
             f"where it was last read ({self._deg(j, near)}°), more than a planned goal can be "
             f"({allowed * per_tick:.1f}°: the lead and the time since that reading at "
-            f"{math.degrees(j.max_velocity):.0f}°/s); nothing was sent. A stalled host or a "
-            "plan from a wrong start does this: run again"
+            f"{math.degrees(j.max_velocity):.0f}°/s); nothing was sent. A ring held back (blocked, "
+            "or its servo without torque), a stalled host or a plan from a wrong start does "
+            "this: free the ring, then run again"
         )
 
     def _deg(self, j: ServoJoint, true_ticks: int) -> str:
@@ -688,6 +687,10 @@ class DynamixelBackend:
         else:
             self._late += 1
             self._deadline = now
+        # Before this tick sends anything: was the host silent long enough (stalled) for the
+        # servos' watchdog to trip? Then they refuse goals, and a Sync Write has no reply to
+        # say so. (The read sent next counts as traffic, so this is the moment to ask.)
+        self._check_watchdog()
         self._now = time.monotonic() - self._t0
         self.bus.begin_sync_read(self.ids, ct.INDIRECT_DATA_BASE, len(self._block), "the tick",
                                  fast=self.fast_read)  # fmt: skip
@@ -698,7 +701,7 @@ class DynamixelBackend:
         """While a command waits for a person with torque on: a heartbeat thread reads the
         servos' state every third of the watchdog time (feeding the watchdog, and checking
         torque and errors); the first fault it saw is raised on exit. A host that stalls even
-        so (the heartbeat thread starved) still trips the watchdog, and that is named."""
+        so (the heartbeat thread starved) trips the watchdog, and that is named on exit."""
         if not (self._armed and self._torque):
             yield
             return
@@ -722,19 +725,21 @@ class DynamixelBackend:
             thread.join()
         if seen:
             raise seen[0]
-        self._read_state()  # the pause may have ended on a trip the heartbeat did not see yet
+        self._check_watchdog()  # the heartbeat thread may have been starved of the CPU
 
     # -- readings and checks ---------------------------------------------------------------
 
     def _read_state(self, retries: int | None = None) -> dict[int, _Reading]:
-        """The tick's block of every servo, checked (torque, errors, watchdog, plausibility);
-        an implausible reading is read again, up to the bus' retries."""
+        """The tick's block of every servo, checked (hardware errors, torque, plausibility); an
+        implausible reading is read again, up to the bus' retries."""
         attempts = 1 + (self.bus.retries if retries is None else retries)
         for attempt in range(attempts):
-            blocks, _ = self.bus.sync_read(
+            blocks, alert = self.bus.sync_read(
                 self.ids, self._labels, ct.INDIRECT_DATA_BASE, len(self._block), "the tick",
                 fast=self.fast_read, retries=retries, raw=True,
             )  # fmt: skip
+            if alert:
+                self.check_hardware_errors()  # raises, naming the servo and the error
             state = {i: self._parse(b) for i, b in blocks.items()}
             self._check(state)
             wrong = self._implausible(state)
@@ -757,35 +762,40 @@ class DynamixelBackend:
 
     def _parse(self, b: bytes) -> _Reading:
         position = int.from_bytes(b[-4:], "little", signed=True)
-        wd = b[2] - 256 if b[2] & 0x80 else b[2]
-        if len(b) == 7:
-            return _Reading(b[0], b[1], wd, position)
+        if len(b) == 5:
+            return _Reading(b[0], position)
         velocity = int.from_bytes(b[-8:-4], "little", signed=True)
-        effort = int.from_bytes(b[3:5], "little", signed=True) if len(b) == 13 else 0
-        return _Reading(b[0], b[1], wd, position, velocity, effort)
+        effort = int.from_bytes(b[1:3], "little", signed=True) if len(b) == 11 else 0
+        return _Reading(b[0], position, velocity, effort)
 
     def _check(self, state: Mapping[int, _Reading]) -> None:
-        """Hardware errors, torque that went off by itself, a tripped watchdog: each stops."""
+        """Torque that went off by itself (a reboot: a latched error's Shutdown would have
+        raised the Alert bit and been named before) stops the run."""
         for j in self.joints:
-            r = state[j.id]
-            if r.hardware_error:
-                self._hardware_fault(j, r.hardware_error)
-        for j in self.joints:
-            r = state[j.id]
-            if j.id in self._holding and not r.torque:
+            if j.id in self._holding and not state[j.id].torque:
                 raise HardwareFaultError(
                     f"{j.label} on {self.bus.port_name}: torque went off by itself: the servo "
                     "rebooted (a dip in its supply, a loose cable) and its ring is limp; check "
                     "the supply and the cable, then run again (its turns are restored from the "
                     "saved state)"
                 )
-            if self._armed and r.watchdog == ct.WATCHDOG_TRIPPED:
-                silence = time.monotonic() - self.bus.last_traffic
+
+    def _check_watchdog(self) -> None:
+        """After a silence longer than the watchdog time, ask whether it tripped: then the
+        servos stopped and refuse goals, and the run cannot go on."""
+        if not self._armed:
+            return
+        silence = time.monotonic() - self.bus.last_traffic
+        if silence < 0.8 * self._watchdog_s:
+            return
+        for j in self.joints:
+            value, _ = self.bus.read(j.id, j.spec, "Bus_Watchdog", j.label)
+            if value == ct.WATCHDOG_TRIPPED:
                 raise CommunicationError(
-                    f"{j.label}: the Bus Watchdog tripped: this host sent nothing for more than "
-                    f"{self.watchdog_units * 20} ms (last gap {silence * 1e3:.0f} ms), so the "
-                    "servo stopped and refuses goals; run again (connecting clears it); if it "
-                    "recurs, lower --rate or find what stalls the host"
+                    f"{j.label}: the Bus Watchdog tripped: this host sent nothing for "
+                    f"{silence * 1e3:.0f} ms (limit {self.watchdog_units * 20} ms), so the servo "
+                    "stopped and refuses goals; run again (connecting clears it); if it recurs, "
+                    "lower --rate or find what stalls the host"
                 )
 
     def _implausible(self, state: Mapping[int, _Reading]) -> tuple[ServoJoint, float] | None:

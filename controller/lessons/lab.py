@@ -170,7 +170,7 @@ class Lab:
     def run_trajectory(self, name: str, trajectory: Trajectory) -> LabRun:
         """Run a hand-built trajectory (it must start at the zero pose) through the control loop."""
         from controller.backends import open_backend
-        from controller.loop import execute
+        from controller.loop import TrackingGuard, execute
         from controller.runlog import RunLog
         from controller.session import lead_for, watch
 
@@ -189,6 +189,7 @@ class Lab:
                 lead_for(cfg, self.backend, device.supply_voltages),
                 0.2,
                 on_tick=on_tick,
+                tracking=TrackingGuard.from_config(cfg),
             )
         return _collect(trajectory, result, log_path)
 
