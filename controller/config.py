@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from controller import control_table
+from controller.dynamixel import control_table
 from controller.errors import ConfigError
 from controller.gimbal import Gimbal
 from controller.timing import MotionLimits

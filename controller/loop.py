@@ -45,9 +45,10 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from controller import control_table, scalar
+from controller import scalar
 from controller.backend import Backend, Joints, JointState
 from controller.config import DEFAULT_MAX_TRACKING_ERROR_DEG, GimbalConfig
+from controller.dynamixel import control_table
 from controller.errors import GimbalError, TrackingError
 from controller.gimbal import Gimbal
 from controller.planner import Tick, Trajectory

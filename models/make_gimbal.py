@@ -3,7 +3,7 @@
 The rings are inline meshes (MuJoCo has no torus primitive), so the MJCF is written by
 this script rather than by hand; edit the dimensions here and regenerate. Servo parameters are not
 here: ``sim.model.load_gimbal`` applies them at load time (datasheet figures and factory gains
-from ``controller/control_table.py``, gearbox, inertia and friction from ``models/servos.toml``).
+from ``controller/dynamixel/control_table.py``, gearbox, inertia and friction from ``models/servos.toml``).
 """
 
 # ruff: noqa: E501 - the long lines are single MJCF elements, kept whole so they read like the XML

@@ -23,10 +23,10 @@ Usage::
     python -m sim.emulator --control               # ... and takes commands on stdin (JSON replies)
 
 What is emulated (e-Manual Protocol 2.0 and the X-series control tables in
-``controller.control_table``): ping (also broadcast), read, write, reg write / action, factory
-reset, reboot, clear, sync read/write, fast sync read, bulk read/write, fast bulk read; status
-packets with the ERR byte (Result Fail, Instruction, CRC, Data Range, Data Length, Data Limit,
-Access) and the Alert bit while Hardware Error Status is non-zero; Status Return Level; the
+``controller.dynamixel.control_table``): ping (also broadcast), read, write, reg write / action,
+factory reset, reboot, clear, sync read/write, fast sync read, bulk read/write, fast bulk read;
+status packets with the ERR byte (Result Fail, Instruction, CRC, Data Range, Data Length, Data
+Limit, Access) and the Alert bit while Hardware Error Status is non-zero; Status Return Level; the
 EEPROM lock while torque is on; read-only items; Min/Max Position Limit; latched hardware errors
 with Shutdown (torque off, cleared only by a reboot); the Bus Watchdog (20 ms units; reads -1
 after tripping and refuses Goal writes with Data Range Error until 0 is written); Baud Rate and
@@ -112,8 +112,8 @@ from dataclasses import dataclass
 from types import TracebackType
 from typing import IO, Any, Self
 
-from controller import control_table as ct
-from controller.control_table import HardwareError
+from controller.dynamixel import control_table as ct
+from controller.dynamixel.control_table import HardwareError
 from sim.protocol2 import (
     BROADCAST_ID,
     CorruptPacket,

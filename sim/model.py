@@ -40,7 +40,7 @@ from types import MappingProxyType
 
 import mujoco
 
-from controller import control_table
+from controller.dynamixel import control_table
 from controller.errors import ConfigError
 
 MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
@@ -149,7 +149,7 @@ class GimbalModel:
     supply_voltage: float
 
 
-#: ServoModel fields taken from controller/control_table.py rather than servos.toml.
+#: ServoModel fields taken from controller/dynamixel/control_table.py rather than servos.toml.
 _FROM_CONTROL_TABLE = (
     "nominal_voltage_v", "stall_torque_nm", "no_load_speed", "position_p_gain",
     "position_d_gain", "pwm_limit",
@@ -205,13 +205,14 @@ def load_servo_models(path: Path = SERVOS_TOML) -> dict[str, ServoModel]:
             raise ConfigError(f"{path}: {name}.gear_ratio: expected > 0, got {v['gear_ratio']!r}")
         if name not in control_table.MODELS:
             raise ConfigError(
-                f"{path}: [{name}]: expected one of the models of controller/control_table.py "
-                f"({', '.join(sorted(control_table.MODELS))}), which holds its datasheet figures"
+                f"{path}: [{name}]: expected one of the models of controller/dynamixel/"
+                f"control_table.py ({', '.join(sorted(control_table.MODELS))}), which holds its "
+                "datasheet figures"
             )
         # Datasheet figures and factory gains: one home, the control table (e-Manual cited).
         spec = control_table.model(name)
         sources = dict(table["source"])
-        table_source = f"controller/control_table.py, {name} (e-Manual: {spec.url})"
+        table_source = f"controller/dynamixel/control_table.py, {name} (e-Manual: {spec.url})"
         for key in _FROM_CONTROL_TABLE:
             sources[key] = table_source
         out[name] = ServoModel(

@@ -36,8 +36,8 @@ from typing import IO
 
 import mujoco
 
-from controller import control_table as ct
 from controller.config import GimbalConfig
+from controller.dynamixel import control_table as ct
 from sim.emulator import Limits, ServoSpec, serve
 from sim.model import ACTUATORS, JOINTS, check_config, load_gimbal
 

@@ -22,8 +22,8 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
-from controller import control_table as ct
-from controller.control_table import HardwareError, ModelSpec, OperatingMode
+from controller.dynamixel import control_table as ct
+from controller.dynamixel.control_table import HardwareError, ModelSpec, OperatingMode
 from sim.protocol2 import (
     ALERT,
     ErrorCode,

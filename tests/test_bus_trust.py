@@ -13,9 +13,9 @@ from pathlib import Path
 
 import pytest
 
-from controller import control_table as ct
 from controller.cli import main
 from controller.config import load_config
+from controller.dynamixel import control_table as ct
 from controller.dynamixel.backend import DynamixelBackend
 from controller.dynamixel.bus import Bus
 from controller.dynamixel.turns import TurnStore
@@ -338,3 +338,30 @@ def test_the_turn_store_survives_only_whole_writes(tmp_path):
 
     with pytest.raises(ConfigError, match=r"t.json: expected saved turn counts"):
         store.load()
+
+
+def test_the_packet_timeout_comes_from_the_adapters_latency_timer(monkeypatch, tmp_path):
+    """An adapter whose latency timer is 100 ms (sysfs says so; the maximum is 255) delivers
+    replies that late: sized from it, the bus waits for a 60 ms late reply instead of timing
+    out at the SDK's ~34 ms."""
+    import os
+
+    from controller.dynamixel import bus as bus_module
+    from controller.dynamixel import serial_port
+
+    with Emulator() as emu:
+        tty = tmp_path / os.path.basename(os.path.realpath(emu.port))
+        tty.mkdir()
+        (tty / "latency_timer").write_text("100\n")
+        monkeypatch.setattr(
+            bus_module, "latency_timer", lambda port: serial_port.latency_timer(port, tmp_path)
+        )
+        bus = _bus(emu, retries=0)
+        try:
+            assert (bus.latency_ms, bus.latency_source) == (100.0, "sysfs")
+            emu.delay_replies(0.06, 1, deliver=True)
+            value, _ = bus.read(1, XL430, "Present_Position")
+            assert value == emu.value(1, "Present_Position")
+            assert bus.stats.timeouts == 0
+        finally:
+            bus.close()

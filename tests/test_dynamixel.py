@@ -12,8 +12,8 @@ from pathlib import Path
 
 import pytest
 
-from controller import control_table as ct
 from controller.config import load_config
+from controller.dynamixel import control_table as ct
 from controller.dynamixel.backend import DynamixelBackend, ServoJoint
 from controller.dynamixel.tools import reboot, scan
 from controller.errors import CommunicationError, ConfigError, HardwareFaultError
@@ -366,7 +366,7 @@ def test_read_in_flight_is_taken_by_the_next_sync_read(emu, fast):
 def test_read_in_flight_is_dropped_before_any_other_transaction(emu, fast):
     """Another transaction first takes and drops the replies of a read in flight: its own
     answer is its own (not a stale status packet), and the SDK's port is not left busy."""
-    from controller import control_table as ct
+    from controller.dynamixel import control_table as ct
     from controller.dynamixel.bus import Bus
 
     bus = Bus(emu.port, 1_000_000)

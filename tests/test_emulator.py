@@ -23,7 +23,7 @@ from dynamixel_sdk import (
     GroupSyncWrite,
 )
 
-from controller import control_table as ct
+from controller.dynamixel import control_table as ct
 from sim.emulator import Emulator, FakeClock, ServoSpec, serve
 from sim.protocol2 import (
     ALERT,

@@ -16,9 +16,9 @@ import time
 import pytest
 from dynamixel_sdk import COMM_RX_TIMEOUT, COMM_SUCCESS, GroupSyncRead, PacketHandler, PortHandler
 
-from controller import control_table as ct
 from controller.cli import main as gimbal
 from controller.commands.emulate import _late
+from controller.dynamixel import control_table as ct
 from sim.emulator import Emulator, FakeClock, ServoSpec, serve
 from sim.protocol2 import ALERT, ErrorCode, Instruction, Packet, PacketParser, instruction_packet
 from tests.emulator_helpers import (

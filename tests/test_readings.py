@@ -120,7 +120,7 @@ class KnownPlant(ProfilePlant):
 def test_dynamixel_decodes_velocity_and_effort(tmp_path, model, fast):
     """Present Velocity (0.229 rpm) to rad/s and Present Load (0.1 %) or Present Current (of
     Current Limit) to a fraction, each with its joint's sign; position from the same block."""
-    from controller import control_table as ct
+    from controller.dynamixel import control_table as ct
     from controller.dynamixel.backend import DynamixelBackend, ServoJoint
     from sim.emulator import Emulator, ServoSpec
 

@@ -23,10 +23,10 @@ from pathlib import Path
 
 import pytest
 
-from controller import control_table as ct
 from controller import quaternion as qmath
 from controller.cli import main
 from controller.config import load_config, parse_config
+from controller.dynamixel import control_table as ct
 from controller.dynamixel.backend import DynamixelBackend
 from controller.dynamixel.calibration import calibrate_joint, edit_config_text
 from controller.dynamixel.convention_check import Seen, Step, check_conventions

@@ -26,8 +26,8 @@ import dataclasses
 from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, Any
 
-from controller import control_table as ct
 from controller.config import DEFAULT_CONFIG
+from controller.dynamixel import control_table as ct
 
 if TYPE_CHECKING:  # sim is imported only when the command runs
     from sim.emulator import Emulator, ServoSpec

@@ -66,8 +66,8 @@ def _parse_set(items: list[str], names: dict[str, int]) -> dict[str, float]:
 
 
 def handle(args: argparse.Namespace) -> int:
-    from controller import control_table as ct
     from controller.config import load_config
+    from controller.dynamixel import control_table as ct
     from controller.dynamixel.backend import ServoJoint
     from controller.dynamixel.turns import TurnStore
 

@@ -9,5 +9,6 @@
   ``setup``; :mod:`~controller.dynamixel.serial_port` — the port itself (permissions, latency
   timer), no servo traffic;
 - :mod:`~controller.dynamixel.calibration`, :mod:`~controller.dynamixel.convention_check` — the
-  work of ``gimbal calibrate`` and ``gimbal check``.
+  work of ``gimbal calibrate`` and ``gimbal check``;
+- :mod:`~controller.dynamixel.control_table` — the X-series control tables as data (no SDK).
 """

@@ -32,10 +32,12 @@ What the backend does that bare SDK loops usually do not:
   direction, bit 3 turns torque on at a goal write), Shutdown with at least the factory bits,
   Status Return Level 2 (below it reads go unanswered), Return Delay Time; zero the profile (the
   host plans the motion); map the tick's items into Indirect Data; restore forgotten turns.
-- One Sync Read a tick, of Indirect Data: Torque Enable, Hardware Error Status, Bus Watchdog,
-  (Present Load or Current, Present Velocity), Present Position. So a servo that rebooted (a
-  power glitch: torque off, the indirect map back to its defaults), latched a hardware error or
-  saw its watchdog trip stops the run at the next tick, named, at no extra transaction.
+- One Sync Read a tick, of Indirect Data: Torque Enable, (Present Load or Current, Present
+  Velocity), Present Position. So a servo that rebooted (a power glitch: torque off, the
+  indirect map back to its defaults) stops the run at the next tick, named, at no extra
+  transaction; a latched hardware error shows in every status packet's Alert bit, and is then
+  read by name. Before a tick sends anything, a host silence longer than the watchdog time
+  asks whether the watchdog tripped.
 - Nothing from the wire is trusted: :mod:`controller.dynamixel.bus` matches every reply; here a
   reading that implies a joint moved faster than its servo can (no-load speed at the supply,
   × 1.5) since the last trusted reading is refused and read again; no goal is written farther
@@ -59,11 +61,11 @@ from dataclasses import dataclass
 from types import TracebackType
 from typing import NamedTuple, Self
 
-from controller import control_table as ct
 from controller.backend import Joints, JointState
 from controller.config import HOST_BAUD_RATES, ON_EXIT, GimbalConfig, JointConfig
-from controller.control_table import ModelSpec, OperatingMode
+from controller.dynamixel import control_table as ct
 from controller.dynamixel.bus import COMM_SUCCESS, REAL_SDK, Bus, Sdk
+from controller.dynamixel.control_table import ModelSpec, OperatingMode
 from controller.dynamixel.turns import TurnStore, TurnsUnknownError, reconcile
 from controller.errors import (
     CommunicationError,
@@ -528,7 +530,7 @@ class DynamixelBackend:
             self._trusted[j.id] = (state[j.id].position + self._turns[j.id], now)
         self._save_turns()
 
-    def _save_turns(self) -> None:
+    def _save_turns(self, durable: bool = True) -> None:
         """Write the multi-turn joints' last trusted positions (never raises: a full disk must
         not stop a run; the next connect then sees the older file)."""
         ticks = {j.id: self._trusted[j.id][0] for j in self.joints
@@ -536,7 +538,7 @@ class DynamixelBackend:
         self._saved_at = time.monotonic()
         if ticks:
             with contextlib.suppress(OSError):
-                self.turn_store.save(ticks)
+                self.turn_store.save(ticks, durable)
 
     # -- the Backend protocol --------------------------------------------------------------
 
@@ -609,7 +611,7 @@ class DynamixelBackend:
 
     def read(self) -> JointState:
         """The tick's Sync Read: positions (and velocity, effort) of the three servos, after
-        checking torque, hardware errors, the watchdog and plausibility."""
+        checking hardware errors, torque and plausibility."""
         state = self._read_state()
         position, velocity, effort = [], [], []
         for (i, sign, k, offset, centre, _, _), j in zip(self._tick_map, self.joints,
@@ -621,7 +623,7 @@ class DynamixelBackend:
             if self.reads_effort:
                 effort.append(sign * r.effort * self._effort_scale[j.id])
         if time.monotonic() - self._saved_at >= SAVE_TURNS_S:
-            self._save_turns()
+            self._save_turns(durable=False)  # on the tick: no fsync (the stop's save has one)
         p = (position[0], position[1], position[2])
         if not velocity:
             # The loop owns time: a reading belongs to the tick it is taken in (as in the sim).

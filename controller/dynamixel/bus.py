@@ -3,7 +3,7 @@
 Usage::
 
     from controller.dynamixel.bus import Bus
-    from controller import control_table as ct
+    from controller.dynamixel import control_table as ct
 
     bus = Bus("/dev/ttyUSB0", 1_000_000)
     bus.open()                                   # also: SIGINT/SIGTERM wait for a transaction
@@ -51,7 +51,7 @@ from typing import Any, Protocol
 
 import dynamixel_sdk as _sdk
 
-from controller.control_table import ModelSpec
+from controller.dynamixel.control_table import ModelSpec
 from controller.dynamixel.serial_port import latency_timer
 from controller.errors import BusTimeoutError, CommunicationError, GimbalError, HardwareFaultError
 

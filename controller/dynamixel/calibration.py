@@ -37,8 +37,8 @@ from dataclasses import dataclass
 from types import TracebackType
 from typing import Protocol, Self
 
-from controller import control_table as ct
 from controller.config import GimbalConfig, JointConfig, parse_config
+from controller.dynamixel import control_table as ct
 from controller.dynamixel.bus import COMM_SUCCESS, REAL_SDK, Bus, Sdk
 from controller.errors import CommunicationError, ConfigError
 

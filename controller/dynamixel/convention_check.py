@@ -39,10 +39,10 @@ from typing import Protocol
 
 import numpy as np
 
-from controller import control_table as ct
 from controller import quaternion as qmath
 from controller.backend import Backend, Joints, JointState, Quat
 from controller.config import GimbalConfig
+from controller.dynamixel import control_table as ct
 from controller.gimbal import Gimbal
 
 Vec3 = tuple[float, float, float]

@@ -35,8 +35,8 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from controller import control_table as ct
 from controller.config import JointConfig
+from controller.dynamixel import control_table as ct
 from controller.dynamixel.bus import COMM_SUCCESS, REAL_SDK, Bus, Sdk, status_error_text
 from controller.dynamixel.turns import TurnStore, TurnsUnknownError, reconcile
 from controller.errors import BusTimeoutError, CommunicationError, ConfigError

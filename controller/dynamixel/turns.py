@@ -37,7 +37,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
-from controller import control_table as ct
+from controller.dynamixel import control_table as ct
 from controller.errors import ConfigError
 
 __all__ = ["TOLERANCE_TICKS", "TurnStore", "TurnsUnknownError", "reconcile", "state_folder"]
@@ -110,9 +110,10 @@ class TurnStore:
                 "one turn of its zero"
             ) from None
 
-    def save(self, ticks: Mapping[int, int]) -> None:
+    def save(self, ticks: Mapping[int, int], durable: bool = True) -> None:
         """Write ``ticks`` (servo id -> true position [ticks]) atomically: a crash leaves the
-        old file or the new one, never half of one."""
+        old file or the new one, never half of one. ``durable``: also wait until the disk has
+        it (fsync; milliseconds on an SD card, so a run's once-a-second save skips it)."""
         self.path.parent.mkdir(parents=True, exist_ok=True)
         doc = {
             "version": _VERSION,
@@ -123,7 +124,8 @@ class TurnStore:
         with open(tmp, "w") as f:
             json.dump(doc, f)
             f.flush()
-            os.fsync(f.fileno())
+            if durable:
+                os.fsync(f.fileno())
         os.replace(tmp, self.path)
 
     def forget(self) -> None:

@@ -2,7 +2,7 @@
 
 Usage::
 
-    from controller.control_table import MODELS, control_table, ticks_to_rad
+    from controller.dynamixel.control_table import MODELS, control_table, ticks_to_rad
 
     spec = MODELS["XL430-W250"]
     goal = control_table(spec)["Goal_Position"]       # Register(address=116, size=4, ...)
