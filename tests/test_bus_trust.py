@@ -365,3 +365,13 @@ def test_the_packet_timeout_comes_from_the_adapters_latency_timer(monkeypatch, t
             assert bus.stats.timeouts == 0
         finally:
             bus.close()
+
+
+def test_a_baud_rate_the_sdk_cannot_set_is_refused_before_the_port_opens(capsys):
+    """4.5 Mbps is a servo baud rate the SDK's PortHandler refuses: the config check and the
+    --baud check agree, one line, nothing opened."""
+    code = main(["run", str(GIMBAL_TOML.parent / "tours" / "basic.toml"), "--backend",
+                 "dynamixel", "--port", "/dev/null", "--baud", "4500000"])  # fmt: skip
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1
+    assert re.search(r"--baud: expected one of .*4000000, got 4500000", err), err

@@ -34,6 +34,24 @@ def test_doctor_lists_the_servos_on_the_port(capsys):
     assert code == 1  # the latched error needs fixing
 
 
+@pytest.mark.parametrize(
+    ("ms", "says"),
+    [(1, "latency timer 1 ms"), (16, "WARNING latency timer 16 ms caps the loop near 31 Hz"),
+     (40, "WARNING latency timer 40 ms: replies will come late, after the SDK's usual 16 ms")],
+)  # fmt: skip
+def test_doctor_judges_the_latency_timer(monkeypatch, tmp_path, capsys, ms, says):
+    """Above 16 ms replies come later than the SDK assumes (the bus sizes its timeout from
+    the timer), not only slower: the doctor says which."""
+    with RecordingEmulator() as emu:
+        tty = tmp_path / os.path.basename(os.path.realpath(emu.port))
+        tty.mkdir()
+        (tty / "latency_timer").write_text(f"{ms}\n")
+        real = serial_port.latency_timer
+        monkeypatch.setattr(serial_port, "latency_timer", lambda port: real(port, tmp_path))
+        main(["doctor", "--port", emu.port, "--baud", "1000000"])
+    assert says in capsys.readouterr().out
+
+
 def test_doctor_on_a_missing_port_says_so(capsys):
     assert main(["doctor", "--port", "/dev/does-not-exist"]) == 1
     assert "/dev/does-not-exist: does not exist" in capsys.readouterr().out
