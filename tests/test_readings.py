@@ -43,15 +43,18 @@ def _run(tmp_path: Path, **options) -> dict[str, np.ndarray]:
     return _log(tmp_path / "run.csv")
 
 
-def _check(log: dict[str, np.ndarray], speed_rms: float, push_sign: bool = True) -> None:
+def _check(
+    log: dict[str, np.ndarray], speed_rms: float, push_sign: bool = True, window: int = 1
+) -> None:
     t = log["t"]
+    w = window
     for j in range(3):
         meas, vel, effort = log[f"meas_{j}"], log[f"vel_{j}"], log[f"effort_{j}"]
         # The reading's velocity against the slope of the readings' positions (central
-        # differences; both quantised: 0.229 rpm = 1.37°/s, and a tick over two periods
-        # 4.4°/s; the slope also averages the acceleration over 20 ms).
-        slope = np.gradient(meas, t)
-        assert np.sqrt(np.mean((vel - slope) ** 2)) < speed_rms, j
+        # differences over ±``window`` ticks, exact for a constant acceleration; both
+        # quantised: 0.229 rpm = 1.37°/s, and a tick over two periods 4.4°/s).
+        slope = (meas[2 * w :] - meas[: -2 * w]) / (t[2 * w :] - t[: -2 * w])
+        assert np.sqrt(np.mean((vel[w:-w] - slope) ** 2)) < speed_rms, j
         assert np.all(np.abs(effort) <= 100.0)
         # From rest a motor must push the way the joint goes: the biggest effort of the move's
         # first third has the sign of the joint's travel.
@@ -81,24 +84,29 @@ def test_sim_logs_velocity_and_effort(tmp_path):
 
 
 def test_dynamixel_reads_velocity_and_effort_in_one_sync_read(tmp_path):
-    from sim.emulator import Emulator
-    from sim.mujoco_plant import MujocoPlant, servo_specs
+    """Through the real SDK to the emulator on the MuJoCo physics, in a process of its own: it
+    steps its physics in real time as the goals arrive, and shares no interpreter (no GIL, no
+    garbage-collection pause) with the loop that reads it."""
+    from tests.emulator_process import EmulatorProcess
 
     cfg = load_config(config_with(tmp_path, READ_ALL))
     tour = tmp_path / "tour.toml"
     tour.write_text(TOUR)
     packets = {}
     for name, config in (("position", load_config()), ("all", cfg)):
-        with Emulator(servo_specs(config), plant=MujocoPlant(config)) as emu:
+        with EmulatorProcess(["--physics"]) as emu:
             run_tour(tour, config, backend="dynamixel", port=emu.port, rate_hz=100,
                      log=tmp_path / f"{name}.csv", settle=0.3)  # fmt: skip
-            packets[name] = emu.stats.packets / len(_log(tmp_path / f"{name}.csv")["t"])
+            sent = emu.command("state")["stats"]["packets"]
+            packets[name] = sent / len(_log(tmp_path / f"{name}.csv")["t"])
     # Velocity and effort come in the same Sync Read as position: no more packets a tick
     # (one Sync Read, one Sync Write, Hardware Error Status every 50 ms, connect and stop).
     assert packets["all"] == pytest.approx(packets["position"], rel=0.05)
-    # The emulator steps its physics in real time as the goals arrive, so the efforts on this
-    # path are jittery; their decoding (sign, scale) is checked exactly below.
-    _check(_log(tmp_path / "all.csv"), speed_rms=10.0, push_sign=False)
+    # A reading is taken when its Sync Read reaches the emulator, while the log's t is the
+    # tick's deadline; on a loaded machine the two drift apart by a few milliseconds, a small
+    # part of the motion over ±3 ticks. The efforts' decoding (sign, scale) is checked exactly
+    # below.
+    _check(_log(tmp_path / "all.csv"), speed_rms=10.0, push_sign=False, window=3)
 
 
 class KnownPlant(ProfilePlant):

@@ -92,7 +92,7 @@ GOAL_SLACK = math.radians(2.0)
 #: How often [s] a run saves the multi-turn joints' positions.
 SAVE_TURNS_S = 1.0
 
-_REG = ct.control_table("XL430-W250")  # the X series' shared items (the same address on all)
+_REG = ct.COMMON  # the X series' shared items (the same address on every model)
 _GOAL_POSITION = (_REG["Goal_Position"].address, _REG["Goal_Position"].size)
 _PRESENT_POSITION = (_REG["Present_Position"].address, _REG["Present_Position"].size)
 _HARDWARE_ERROR = (_REG["Hardware_Error_Status"].address, 1)
@@ -298,18 +298,13 @@ class DynamixelBackend:
         Load/Current), (Present Velocity), Present Position. Its last four bytes are the
         position, so the order never changes the parse. Hardware errors need no byte: every
         status packet's Alert bit says one is latched (then it is read by name)."""
-        items = ["Torque_Enable"]
+        items = [_REG["Torque_Enable"]]
         if self.reads_effort:
-            items.append("Present_Load_Or_Current")
+            items.append(ct.PRESENT_EFFORT)
         if self.reads_velocity or self.reads_effort:
-            items.append("Present_Velocity")
-        items.append("Present_Position")
-        out: list[int] = []
-        for item in items:
-            address, size = (126, 2) if item == "Present_Load_Or_Current" else (
-                _REG[item].address, _REG[item].size)  # fmt: skip
-            out += range(address, address + size)
-        return tuple(out)
+            items.append(_REG["Present_Velocity"])
+        items.append(_REG["Present_Position"])
+        return tuple(a for reg in items for a in range(reg.address, reg.address + reg.size))
 
     def _remap(self) -> None:
         """The tick path's per-joint constants (turn offsets folded into the centre tick):
@@ -795,7 +790,7 @@ class DynamixelBackend:
             if value == ct.WATCHDOG_TRIPPED:
                 raise CommunicationError(
                     f"{j.label}: the Bus Watchdog tripped: this host sent nothing for "
-                    f"{silence * 1e3:.0f} ms (limit {self.watchdog_units * 20} ms), so the servo "
+                    f"{silence * 1e3:.0f} ms (limit {self._watchdog_s * 1e3:.0f} ms), so the servo "
                     "stopped and refuses goals; run again (connecting clears it); if it recurs, "
                     "lower --rate or find what stalls the host"
                 )

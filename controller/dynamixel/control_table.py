@@ -57,8 +57,6 @@ WATCHDOG_UNIT_S = 0.020
 WATCHDOG_TRIPPED = -1
 #: One count of Present Input Voltage(144) and the voltage limits [V].
 VOLTAGE_UNIT_V = 0.1
-#: One count of PWM Limit / Goal PWM [%].
-PWM_UNIT_PERCENT = 0.113
 #: PWM units of 100 % duty: PWM Limit(36)'s maximum (e-Manual X series, Goal PWM / PWM Limit).
 PWM_FULL_SCALE = 885
 #: Position PID Gain scaling (e-Manual X series control table, "Position PID Gain"):
@@ -161,6 +159,10 @@ _COMMON: dict[str, Register] = {
     "Backup_Ready": Register(147, 1, R),
 }
 
+#: The items every X-series model here has at the same address, size and access (the registers
+#: a bus backend reads and writes on any of them); each model's full table adds its own.
+COMMON: Mapping[str, Register] = MappingProxyType(_COMMON)
+
 # Items only some models have.
 _CURRENT_MODEL_EXTRA_MA_269 = {  # XM430 / XM540: current in 2.69 mA steps
     "Current_Limit": Register(38, 2, RW, "2.69 [mA]"),
@@ -176,16 +178,10 @@ _CURRENT_MODEL_EXTRA_MA_1 = {  # XL330 / XC330: current in 1 mA steps
 _XL430_EXTRA = {  # XL430 has no current sensing: 126 is Present Load
     "Present_Load": Register(126, 2, R, "0.1 [%]", signed=True),
 }
+#: The effort item every model has at 126: Present Load (XL430, 0.1 % of the maximum) or Present
+#: Current (the others, in their Current Limit's unit); the same address and size on all.
+PRESENT_EFFORT = Register(126, 2, R, "Present Load [0.1 %] or Present Current", signed=True)
 
-#: Items that older e-Manual revisions list but current firmware tables do not. Kept for
-#: reference (LeRobot's table still names Acceleration_Limit); the emulator does not serve them.
-LEGACY_REGISTERS: Mapping[str, Register] = MappingProxyType(
-    {
-        # Old XM430-W350 page: "40 | 4 | Acceleration Limit | RW | 32767". Absent from the current
-        # XL430/XM430/XM540/XL330/XC330 tables.
-        "Acceleration_Limit": Register(40, 4, RW, "214.577 [rev/min²]"),
-    }
-)
 
 #: Indirect Address n is at INDIRECT_ADDRESS_BASE + 2*(n-1) (RW, 2 bytes, range 64 ~ 661) and its
 #: Indirect Data at INDIRECT_DATA_BASE + (n-1) (1 byte), for n = 1 ~ INDIRECT_COUNT (the e-Manual
@@ -477,8 +473,8 @@ XM430_W350 = _model(
         "Velocity_Limit": (0, 1023),
     },
     notes=(
-        "Older revisions of this page list Acceleration Limit(40), default 32767; see "
-        "LEGACY_REGISTERS.",
+        "Older revisions of this page list Acceleration Limit(40), 4 bytes, default 32767 "
+        "(LeRobot's table still names it); current firmware tables do not, nor does this one.",
         "The page revision read prints Bus Watchdog's unit as 20 [µsec]; every other page and "
         "the Bus Watchdog section say 20 [msec].",
     ),
@@ -642,11 +638,6 @@ def velocity_to_rad_s(units: float) -> float:
     return units * VELOCITY_UNIT_RPM * 2.0 * math.pi / 60.0
 
 
-def rad_s_to_velocity(rate: float) -> int:
-    """[rad/s] -> nearest velocity register count (0.229 rev/min)."""
-    return round(rate * 60.0 / (2.0 * math.pi * VELOCITY_UNIT_RPM))
-
-
 def velocity_to_ticks_s(units: float) -> float:
     """Velocity register counts (0.229 rev/min) -> [ticks/s]."""
     return units * VELOCITY_UNIT_RPM / 60.0 * TICKS_PER_REV
@@ -655,11 +646,6 @@ def velocity_to_ticks_s(units: float) -> float:
 def acceleration_to_ticks_s2(units: float) -> float:
     """Profile Acceleration counts (214.577 rev/min²) -> [ticks/s²]."""
     return units * ACCELERATION_UNIT_RPM2 / 3600.0 * TICKS_PER_REV
-
-
-def acceleration_to_rad_s2(units: float) -> float:
-    """Profile Acceleration counts (214.577 rev/min²) -> [rad/s²]."""
-    return units * ACCELERATION_UNIT_RPM2 * 2.0 * math.pi / 3600.0
 
 
 def decode_hardware_error(status: int, spec: ModelSpec | None = None) -> tuple[str, ...]:
