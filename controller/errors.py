@@ -39,6 +39,14 @@ class HardwareFaultError(GimbalError):
     """A servo reported a hardware error (overload, overheating, voltage, ...)."""
 
 
+class SimulationError(GimbalError):
+    """MuJoCo raised a warning (instability, bad inertia, ...) or the state became non-finite.
+
+    Like dm_control's physics check: the step that went wrong is reported with the simulated time
+    and MuJoCo's warning names, instead of a run that silently continues on NaN.
+    """
+
+
 class TrackingError(GimbalError):
     """A joint strayed past ``[control] max_tracking_error_deg`` from the plan during a run (a
     blocked ring, a stalled or rebooted servo, one without torque): names the joint, its measured

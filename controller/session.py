@@ -20,10 +20,10 @@ from pathlib import Path
 from typing import Any
 
 from controller.backend import JointState
-from controller.backends import open_backend
 from controller.config import DEFAULT_CONFIG, GimbalConfig, load_config
 from controller.loop import RunResult, TrackingGuard, execute, servo_lag
 from controller.planner import Trajectory, plan
+from controller.registry import open_backend
 from controller.runlog import RunLog
 from controller.tour import Tour, load_tour
 

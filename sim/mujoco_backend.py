@@ -33,19 +33,12 @@ import mujoco
 import numpy as np
 
 from controller.backend import Joints, JointState
-from controller.errors import ConfigError, GimbalError
+from controller.errors import ConfigError, SimulationError
 from sim.model import ACTUATORS, JOINTS, SERVO_GROUP, GimbalModel, load_gimbal
 
 #: Present Velocity unit of the X series, 0.229 rev/min [rad/s] (e-Manual X control table).
 VELOCITY_UNIT = 0.229 * 2 * math.pi / 60
 
-
-class SimulationError(GimbalError):
-    """MuJoCo raised a warning (instability, bad inertia, ...) or the state became non-finite.
-
-    Like dm_control's physics check: the step that went wrong is reported with the simulated time
-    and MuJoCo's warning names, instead of a run that silently continues on NaN.
-    """
 
 
 def _as_slice(index: np.ndarray, what: str) -> slice:

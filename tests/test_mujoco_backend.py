@@ -13,8 +13,8 @@ import pytest
 
 from controller import quaternion as quat
 from controller.backend import Backend, JointState
-from controller.errors import ConfigError
-from sim.mujoco_backend import VELOCITY_UNIT, MujocoBackend, SimulationError
+from controller.errors import ConfigError, SimulationError
+from sim.mujoco_backend import VELOCITY_UNIT, MujocoBackend
 
 TICK = 2 * math.pi / 4096
 ROOT = Path(__file__).resolve().parent.parent
@@ -218,8 +218,8 @@ def test_sim_refuses_a_config_it_cannot_stand_in_for(tmp_path) -> None:
     # without sim parameters must be refused before anything runs, naming file, joint and key.
     import pytest
 
-    from controller.backends import open_backend
     from controller.config import DEFAULT_CONFIG, load_config
+    from controller.registry import open_backend
 
     text = DEFAULT_CONFIG.read_text()
     flipped = tmp_path / "flipped.toml"

@@ -31,10 +31,10 @@ import numpy as np
 import pytest
 
 from controller import quaternion as quat
-from controller.backends import open_backend
 from controller.config import DEFAULT_CONFIG, GimbalConfig, load_config
 from controller.loop import execute
 from controller.planner import Trajectory, plan
+from controller.registry import open_backend
 from controller.runlog import COLUMNS
 from controller.session import Outcome, lead_for, run_tour
 from controller.tour import Tour, load_tour

@@ -13,9 +13,9 @@ import sys
 from pathlib import Path
 from typing import TextIO
 
-from controller.backends import BACKENDS
 from controller.commands import add_bus_arguments, add_web_arguments, bus_options, web_options
 from controller.config import DEFAULT_CONFIG
+from controller.registry import BACKENDS
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -18,7 +18,6 @@ import sys
 from collections.abc import Iterator
 from typing import Any
 
-from controller.backends import BACKENDS
 from controller.commands import (
     add_bus_arguments,
     add_web_arguments,
@@ -28,6 +27,7 @@ from controller.commands import (
     web_options,
 )
 from controller.config import DEFAULT_CONFIG
+from controller.registry import BACKENDS
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -169,8 +169,8 @@ class Lab:
 
     def run_trajectory(self, name: str, trajectory: Trajectory) -> LabRun:
         """Run a hand-built trajectory (it must start at the zero pose) through the control loop."""
-        from controller.backends import open_backend
         from controller.loop import TrackingGuard, execute
+        from controller.registry import open_backend
         from controller.runlog import RunLog
         from controller.session import lead_for, watch
 
