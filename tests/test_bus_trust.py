@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import math
 import re
+import threading
+import time
 from pathlib import Path
 
 import pytest
@@ -21,7 +23,7 @@ from controller.dynamixel.bus import Bus
 from controller.dynamixel.turns import TurnStore
 from controller.errors import BusTimeoutError, HardwareFaultError
 from sim.emulator import Emulator, ServoSpec
-from sim.protocol2 import fast_read_status, status_packet
+from sim.emulator.protocol2 import fast_read_status, status_packet
 from tests.dxl_helpers import GIMBAL_TOML, RecordingEmulator, short_tour
 
 IDS = (1, 2, 3)
@@ -75,8 +77,12 @@ def test_a_stray_before_a_sync_read_reply_is_dropped(stray, fast):
             emu.inject_noise(STRAYS[stray])
             values, _ = bus.sync_read(IDS, LABELS, 132, 4, "Present Position", fast=fast)
             assert values == {i: emu.value(i, "Present_Position") for i in IDS}
-            # (A 0xFE packet is skipped unseen while a plain read waits for a servo's reply.)
-            assert bus.stats.strays >= (0 if stray == "fast-reply" and not fast else 1)
+            if stray == "fast-reply" and not fast:
+                # Skipped unseen: the SDK's rxPacket drops the bytes of an id above 252 while
+                # a plain read waits for a servo's reply.
+                assert bus.stats.strays == 0
+            else:
+                assert bus.stats.strays >= 1
             assert bus.stats.retries == 0
         finally:
             bus.close()
@@ -100,12 +106,12 @@ def test_a_position_shaped_stray_is_no_hardware_error():
      ("Present_Position", "Moving")],
 )  # fmt: skip
 def test_a_late_reply_is_never_taken_for_the_next_request(late, then):
-    """A reply the adapter delivers after the timeout (here 60 ms; the bus waits ~34 ms) is
+    """A reply the adapter delivers after the timeout (here 150 ms; the bus waits ~34 ms) is
     drained or dropped as a stray, whenever it comes: the next read gets its own reply."""
     with Emulator() as emu:
         bus = _bus(emu, retries=0)
         try:
-            emu.delay_replies(0.06, 1, deliver=True)
+            emu.delay_replies(0.15, 1, deliver=True)
             with pytest.raises(BusTimeoutError, match=r"servo 1 .*no reply to a read of"):
                 bus.read(1, XL430, late)
             assert bus.stats.drains == 1
@@ -117,6 +123,8 @@ def test_a_late_reply_is_never_taken_for_the_next_request(late, then):
 
 
 def test_duplicated_replies_are_counted_and_never_read_twice():
+    """Every reply twice, back to back: in a plain Sync Read servo 1's copy comes while the bus
+    waits for servo 2, and servo 2's while it waits for servo 3: both strays, dropped."""
     with Emulator() as emu:
         bus = _bus(emu)
         try:
@@ -124,8 +132,26 @@ def test_duplicated_replies_are_counted_and_never_read_twice():
             for item in ("Present_Position", "Hardware_Error_Status", "Present_Input_Voltage"):
                 value, _ = bus.read(1, XL430, item)
                 assert value == emu.value(1, item)
+            before = bus.stats.strays
             values, _ = bus.sync_read(IDS, LABELS, 132, 4, "Present Position", fast=False)
             assert values == {i: emu.value(i, "Present_Position") for i in IDS}
+            assert bus.stats.strays - before == 2 and bus.stats.retries == 0
+            assert emu.stats.duplicated >= 6
+        finally:
+            bus.close()
+
+
+@pytest.mark.parametrize("fast", [True, False], ids=["fast", "plain"])
+def test_a_refused_sync_read_names_the_servo_and_its_error(fast):
+    """Reading past the control table: every servo answers Access Error (a Fast Sync Read
+    still fills the refused slots, with padding that must never be read as data)."""
+    from controller.errors import CommunicationError
+
+    with Emulator() as emu:
+        bus = _bus(emu)
+        try:
+            with pytest.raises(CommunicationError, match=r"servo 1 .*refused with Access Error"):
+                bus.sync_read(IDS, LABELS, 250, 4, "past the table", fast=fast)
         finally:
             bus.close()
 
@@ -205,7 +231,14 @@ def test_a_servo_that_reboots_mid_run_stops_it_at_the_next_reading(tmp_path, cap
     tick whose reading follows the reboot, naming the servo (no extra transaction: Torque Enable
     is in the tick's own Sync Read)."""
     with RecordingEmulator() as emu:
-        emu.power_cycle(2, after=1.0)
+        # 0.5 s after torque came on: mid-run, whatever connecting and planning took.
+        def glitch() -> None:
+            deadline = time.monotonic() + 30
+            while emu.value(2, "Torque_Enable") == 0 and time.monotonic() < deadline:
+                time.sleep(0.005)
+            emu.power_cycle(2, after=0.5)
+
+        threading.Thread(target=glitch, daemon=True).start()
         code = main(["run", str(short_tour(tmp_path)), "--config", str(GIMBAL_TOML),
                      "--backend", "dynamixel", "--port", emu.port, "--log",
                      str(tmp_path / "run.csv")])  # fmt: skip
@@ -375,3 +408,39 @@ def test_a_baud_rate_the_sdk_cannot_set_is_refused_before_the_port_opens(capsys)
     err = capsys.readouterr().err.strip()
     assert code == 2 and len(err.splitlines()) == 1
     assert re.search(r"--baud: expected one of .*4000000, got 4500000", err), err
+
+
+def test_a_servo_that_reboots_while_limp_is_not_trusted_nor_its_turns_overwritten():
+    """Between connect and torque-on the outer servo browns out: its block reads all zeros
+    (the indirect map is back to its defaults). Trusting that would write goal 0 with torque on
+    and save 0 as its turn count."""
+    cfg = load_config(GIMBAL_TOML)
+    store = TurnStore.for_config(cfg.source)
+    with Emulator(_outer_at_400()) as emu:
+        b = DynamixelBackend(cfg, 0.01, port=emu.port)
+        with pytest.raises(HardwareFaultError, match=r"servo 1 \(outer\).*rebooted since "
+                           r"connect.*nothing was trusted"), b:  # fmt: skip
+            emu.power_cycle(1)
+            time.sleep(1.5)  # long enough for a jump to tick 0 to look plausible
+            b.enable_torque()
+        assert emu.value(1, "Torque_Enable") == 0
+        assert store.load()[1] == _AT_400
+
+
+def test_a_lost_torque_acknowledgement_still_ends_with_every_servo_released():
+    """Servo 3's acknowledgement of torque on is lost (the write itself arrived): the stop
+    path must release all three, and none was on without its watchdog."""
+    from controller.errors import CommunicationError
+
+    cfg = load_config(GIMBAL_TOML)
+    with RecordingEmulator() as emu:
+        b = DynamixelBackend(cfg, 0.01, port=emu.port)
+        with pytest.raises(CommunicationError, match=r"servo 3 \(inner\).*Torque_Enable"), b:
+            # Its replies to the state read, the goal and the watchdog; not to torque on.
+            emu.drop_replies(3, after=3)
+            b.enable_torque()
+        torque = [e for e in emu.events("write", 3) if e.address == 64]
+        assert torque and torque[0].value == 1  # it did go on ...
+        watchdog = [e for e in emu.events("write", 3) if e.address == 98 and e.value > 0]
+        assert watchdog and watchdog[0].t < torque[0].t  # ... armed before
+    assert [emu.value(i, "Torque_Enable") for i in IDS] == [0, 0, 0]

@@ -9,6 +9,7 @@ port stayed marked busy and the stop path sent nothing.
 
 from __future__ import annotations
 
+import os
 import random
 import subprocess
 import sys
@@ -27,19 +28,19 @@ WAIT_S = 20.0
 
 
 def _gimbal(args: list[str], tmp_path) -> subprocess.Popen[str]:
-    env_args = [sys.executable, "-m", "controller.cli", *args]
-    return subprocess.Popen(env_args, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, env={**_env(), "XDG_STATE_HOME": str(tmp_path)})  # fmt: skip
+    command = [sys.executable, "-m", "controller.cli", *args]
+    env = {**os.environ, "XDG_STATE_HOME": str(tmp_path)}
+    return subprocess.Popen(
+        command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env
+    )
 
 
-def _env() -> dict[str, str]:
-    import os
-
-    return dict(os.environ)
-
-
-@pytest.mark.parametrize("seed", range(6))
-def test_sigterm_at_a_random_moment_ends_with_torque_per_on_exit(seed, tmp_path):
+@pytest.mark.parametrize(
+    ("seed", "second"), [(k, None) for k in range(6)] + [(k, 0.002 + 0.01 * k) for k in range(3)]
+)
+def test_sigterm_at_a_random_moment_ends_with_torque_per_on_exit(seed, second, tmp_path):
+    """``second``: a second SIGTERM that many seconds after the first, while the stop runs (an
+    impatient person): it must not cut the stop short."""
     rng = random.Random(seed)
     with EmulatorProcess(["--adapter-latency", "6"]) as emu:
         proc = _gimbal(["run", str(short_tour(tmp_path)), "--config", str(GIMBAL_TOML),
@@ -54,6 +55,9 @@ def test_sigterm_at_a_random_moment_ends_with_torque_per_on_exit(seed, tmp_path)
                 time.sleep(0.01)
             time.sleep(rng.uniform(0.0, 2.0))
             proc.terminate()  # SIGTERM
+            if second is not None:
+                time.sleep(second)
+                proc.terminate()
             out, err = proc.communicate(timeout=WAIT_S)
         finally:
             if proc.poll() is None:

@@ -335,15 +335,21 @@ class DynamixelBackend:
         exc: BaseException | None,
         tb: TracebackType | None,
     ) -> None:
-        """Stop deliberately; raises only on a clean exit that could not stop cleanly."""
+        """Stop deliberately; raises only on a clean exit that could not stop cleanly. Signals
+        wait while it stops (a second Ctrl-C must not leave torque on); one that came during a
+        clean exit is raised after it."""
+        held: list[int] = []
         try:
-            self._stop(clean=exc is None)
+            with self.bus.shielded() as held:
+                self._stop(clean=exc is None)
         except GimbalError:
             if exc is None:
                 raise
             # Leaving on an error already: that error is the one to report.
         finally:
             self.bus.close()
+        if held and exc is None:
+            raise KeyboardInterrupt(f"signal {held[0]}")
 
     def _connect(self) -> None:
         bus = self.bus
@@ -587,14 +593,17 @@ class DynamixelBackend:
                 )
             self.bus.write(j.id, j.spec, "Goal_Position", goal, j.label)
             self._goal[j.id] = goal
-        for j in self.joints:
-            self.bus.write(j.id, j.spec, "Torque_Enable", 1, j.label)
-        self._torque = True
-        self._holding = set(self.ids)
+        # Armed first, and each servo counted as holding before its torque write: a write that
+        # fails half-way (a lost acknowledgement) must still leave the stop path releasing
+        # every servo, and none on without its watchdog.
         if self.watchdog_units:
+            self._armed = True
             for j in self.joints:
                 self.bus.write(j.id, j.spec, "Bus_Watchdog", self.watchdog_units, j.label)
-            self._armed = True
+        self._torque = True
+        for j in self.joints:
+            self._holding.add(j.id)
+            self.bus.write(j.id, j.spec, "Torque_Enable", 1, j.label)
         self._deadline = time.monotonic()
 
     def disable_torque(self) -> None:
@@ -766,16 +775,31 @@ class DynamixelBackend:
         return _Reading(b[0], position, velocity, effort)
 
     def _check(self, state: Mapping[int, _Reading]) -> None:
-        """Torque that went off by itself (a reboot: a latched error's Shutdown would have
-        raised the Alert bit and been named before) stops the run."""
+        """A servo that rebooted stops the run, whether it held (torque went off by itself; a
+        latched error's Shutdown would have raised the Alert bit and been named before) or was
+        limp: a reboot puts the Indirect Address map back to its defaults, so the block reads
+        all zeros, which is then confirmed by reading the map (one transaction, only then)."""
         for j in self.joints:
-            if j.id in self._holding and not state[j.id].torque:
+            r = state[j.id]
+            if j.id in self._holding and not r.torque:
                 raise HardwareFaultError(
                     f"{j.label} on {self.bus.port_name}: torque went off by itself: the servo "
                     "rebooted (a dip in its supply, a loose cable) and its ring is limp; check "
                     "the supply and the cable, then run again (its turns are restored from the "
                     "saved state)"
                 )
+            if r == (0, 0, 0, 0) and self._map_lost(j):
+                raise HardwareFaultError(
+                    f"{j.label} on {self.bus.port_name}: the servo rebooted since connect (a dip "
+                    "in its supply, a loose cable): its settings and its turn count are gone; "
+                    "nothing was trusted from it; run again (connecting restores them)"
+                )
+
+    def _map_lost(self, j: ServoJoint) -> bool:
+        """Whether the servo's first Indirect Address is no longer the tick block's."""
+        mapped, _ = self.bus.read_bytes(j.id, ct.INDIRECT_ADDRESS_BASE, 2, "Indirect Address",
+                                        j.label)  # fmt: skip
+        return int.from_bytes(mapped, "little") != self._block[0]
 
     def _check_watchdog(self) -> None:
         """After a silence longer than the watchdog time, ask whether it tripped: then the
@@ -838,6 +862,7 @@ class DynamixelBackend:
         failure is re-raised at the end (the caller drops it when leaving on an error)."""
         bus = self.bus
         if bus.dead or bus._port is None:
+            self._save_turns()  # what was last trusted, before the port went
             return
         bus.reset()  # an interrupted transaction must not block the stop
         first: GimbalError | None = None

@@ -45,7 +45,7 @@ import signal
 import termios
 import threading
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import asdict, dataclass
 from typing import Any, Protocol
 
@@ -150,6 +150,17 @@ def _to_bytes(value: int, size: int) -> list[int]:
     return list((value & ((1 << (8 * size)) - 1)).to_bytes(size, "little"))
 
 
+def _stuffed(params: Sequence[int]) -> list[int]:
+    """Protocol 2.0 byte stuffing: an FD after every FF FF FD (the instruction byte before the
+    parameters is never FF, so no pattern spans it)."""
+    out: list[int] = []
+    for byte in params:
+        out.append(byte)
+        if byte == 0xFD and len(out) >= 3 and out[-3] == 0xFF and out[-2] == 0xFF:
+            out.append(0xFD)
+    return out
+
+
 def status_error_text(error: int) -> str:
     """A status packet's error byte by name (``"Data Limit Error"``, ``"Alert"``)."""
     parts = []
@@ -220,6 +231,8 @@ class Bus:
         self._port: PortLike | None = None
         self._ph: PacketLike = sdk.packet_handler()
         self._byte_ms = 10_000.0 / baudrate  # start, 8 data, stop bits [ms per byte]
+        self._sent_ms = 0.0  # the last instruction's time on the line [ms]
+        self._fast_step = 1  # bytes of one servo's block in the Fast Sync Read under way
         # A Sync Read whose instruction has gone out and whose replies are still to be taken:
         # ((address, size, ids), fast), see begin_sync_read.
         self._inflight: tuple[tuple[int, int, tuple[int, ...]], bool] | None = None
@@ -281,9 +294,10 @@ class Bus:
         port = self._port
         if port is None or self.dead:
             return
-        port.is_using = False
-        with contextlib.suppress(GimbalError, *_PORT_ERRORS):
-            self._drain(port)
+        with self.lock:
+            port.is_using = False
+            with contextlib.suppress(GimbalError, *_PORT_ERRORS):
+                self._drain(port)
 
     # -- signals ---------------------------------------------------------------------------
 
@@ -326,23 +340,43 @@ class Bus:
                 f"port {self.port_name} is closed (it vanished earlier or was never opened); "
                 "reconnect the USB adapter and run again"
             )
-        self.lock.acquire()
-        if threading.get_ident() == self._main:
+        # Held before the lock is taken and until it is released: a signal between the two
+        # would otherwise leave the lock held, and a heartbeat blocked on it forever.
+        main = threading.get_ident() == self._main
+        if main:
             self._depth += 1
+        self.lock.acquire()
         return self._port
 
     def _leave(self) -> None:
-        main = threading.get_ident() == self._main
-        if main:
-            self._depth -= 1
         self.last_traffic = time.monotonic()
         self.lock.release()
-        # Only the main thread takes a held signal (a heartbeat thread's transaction may be
-        # what held it; the main thread then gets it at its own next transaction's end, or
-        # as soon as it leaves the wait it was in).
-        if main and self._depth == 0 and self._pending is not None:
-            signum, self._pending = self._pending, None
-            self._deliver(signum, None)
+        if threading.get_ident() == self._main:
+            self._depth -= 1
+            # Only the main thread takes a held signal (a heartbeat thread's transaction may
+            # be what held it; the main thread then gets it at its own next transaction's end,
+            # or as soon as it leaves the wait it was in).
+            if self._depth == 0 and self._pending is not None:
+                signum, self._pending = self._pending, None
+                self._deliver(signum, None)
+
+    @contextlib.contextmanager
+    def shielded(self) -> Iterator[list[int]]:
+        """Hold SIGINT/SIGTERM for a whole sequence of transactions (the stop path: a second
+        Ctrl-C must not cut it short, torque on). A signal held meanwhile is appended to the
+        yielded list and dropped: the caller decides (the stop path is the answer to it)."""
+        held: list[int] = []
+        main = threading.get_ident() == self._main
+        if main:
+            self._depth += 1
+        try:
+            yield held
+        finally:
+            if main:
+                self._depth -= 1
+                if self._pending is not None:
+                    held.append(self._pending)
+                    self._pending = None
 
     def _vanished(self, what: str, err: BaseException) -> CommunicationError:
         self.dead = True
@@ -355,12 +389,17 @@ class Bus:
     # -- packets ---------------------------------------------------------------------------
 
     def _send(self, port: PortLike, dxl_id: int, inst: int, params: Sequence[int]) -> None:
-        """One instruction packet on the wire (the SDK adds header, stuffing and CRC; it also
-        flushes what was waiting on the line, stale replies included)."""
+        """One instruction packet on the wire (the SDK adds header and CRC; it also flushes
+        what was waiting on the line, stale replies included). Byte stuffing is done here: the
+        SDK's ``txPacket`` computes a stuffed copy and then sends the unstuffed original."""
+        if 0xFD in params:
+            params = _stuffed(params)
         n = len(params) + 3  # LEN: instruction, parameters, CRC
         packet = [0] * (n + 7)  # the SDK writes the whole list: exactly header + LEN
         packet[_ID], packet[_LEN_L], packet[_LEN_H], packet[_INST] = dxl_id, n & 0xFF, n >> 8, inst
         packet[_PARAM : _PARAM + len(params)] = params
+        # The replies cannot come before the instruction has crossed the line.
+        self._sent_ms = len(packet) * self._byte_ms
         result = self._ph.txPacket(port, packet)
         self.stats.transactions += 1
         if result != COMM_SUCCESS:
@@ -370,7 +409,10 @@ class Bus:
     def _receive(self, port: PortLike, dxl_id: int, length: int, fast: bool = False) -> list[int]:
         """The status packet from ``dxl_id`` whose LEN field is ``length`` (or a refusal: error
         set, no data); strays before it are dropped and counted; ``_AttemptError`` at timeout."""
-        deadline = time.monotonic() + self.packet_timeout_ms(length + 7) / 1000.0
+        wait_ms = self.packet_timeout_ms(length + 7) + self._sent_ms
+        if fast:  # each servo of the chain adds its Return Delay Time (0.5 ms factory)
+            wait_ms += 0.5 * (length - 1) / max(1, self._fast_step)
+        deadline = time.monotonic() + wait_ms / 1000.0
         corrupt = strays = 0
         while True:
             left = (deadline - time.monotonic()) * 1000.0
@@ -384,8 +426,10 @@ class Bus:
                 corrupt += 1  # a broken packet (or a part of one); the reply may still come
                 continue
             got = packet[_LEN_L] | packet[_LEN_H] << 8
+            # A refusal (error set, no data) answers a unicast request; a Fast Sync Read's
+            # answer is always whole (a refused slot still fills its place).
             if packet[_ID] == dxl_id and (
-                got == length or (got == 4 and length != 4 and packet[_ERR] & 0x7F)
+                got == length or (not fast and got == 4 and length != 4 and packet[_ERR] & 0x7F)
             ):
                 self.stats.strays += strays
                 self.stats.corrupt += corrupt
@@ -736,14 +780,16 @@ class Bus:
         ``ERR ID DATA CRC``, in request order; every slot's id is checked."""
         if not sent:
             self._send_sync_read(port, ids, address, size, True)
-        step = size + 4
+        step = self._fast_step = size + 4
         p = self._receive(port, _BROADCAST, 1 + step * len(ids), fast=True)
         values: dict[int, Any] = {}
         alert = False
         at = _ERR
         for i in ids:
-            if p[at + 1] != i:
-                self.stats.strays += 1
+            if p[at + 1] != i or p[at] & 0x7F:
+                # Not the slot expected, or a refused one (its data is padding): the plain
+                # read that follows names the servo and what it said.
+                self.stats.strays += p[at + 1] != i
                 port.is_using = False
                 raise _AttemptError(COMM_RX_CORRUPT, i)
             alert |= bool(p[at] & ALERT)
@@ -769,9 +815,13 @@ class Bus:
         alert = False
         for i in ids:
             p = self._receive(port, i, 4 + size)
-            if p[_LEN_L] | p[_LEN_H] << 8 != 4 + size:  # a refusal: no data
+            if p[_LEN_L] | p[_LEN_H] << 8 != 4 + size:  # a refusal: no data, and no retry helps
                 port.is_using = False
-                raise _AttemptError(COMM_RX_CORRUPT, i)
+                raise CommunicationError(
+                    f"servo {i} on {self.where}: a Sync Read of {size} bytes at {address} refused "
+                    f"with {status_error_text(p[_ERR])}; expected the X-series control table: "
+                    "check the servo model in the config"
+                )
             alert |= bool(p[_ERR] & ALERT)
             block = bytes(p[_PARAM + 1 : _PARAM + 1 + size])
             values[i] = block if raw else int.from_bytes(block, "little", signed=True)
