@@ -74,20 +74,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from controller import quaternion as quat
+from controller import toml_fields as fields
 from controller.errors import ConfigError
-from controller.toml_fields import boolean as _bool
-from controller.toml_fields import check_keys as _check_keys
-from controller.toml_fields import error as _error
-from controller.toml_fields import (
-    loads_toml,
-    read_toml,
-)
-from controller.toml_fields import number as _number
-from controller.toml_fields import show as _show
-from controller.toml_fields import string as _string
-from controller.toml_fields import table as _table
-from controller.toml_fields import vector as _vector
-from controller.toml_fields import wrong as _wrong
+from controller.toml_fields import loads_toml, read_toml
 
 __all__ = [
     "EULER_SEQUENCES",
@@ -223,7 +212,7 @@ def parse_elementary(text: Any, where: str = "elementary rotation") -> NDArray[n
     """
     match = _ELEMENTARY.fullmatch(text) if isinstance(text, str) else None
     if match is None:
-        raise ConfigError(f"{where}: expected {_ELEMENTARY_FORM}, got {_show(text)}")
+        raise ConfigError(f"{where}: expected {_ELEMENTARY_FORM}, got {fields.show(text)}")
     sign, axis, deg = match.groups()
     n = np.array(_AXES[axis]) * (-1.0 if sign else 1.0)  # "-x 90" is the turn "x -90"
     return quat.from_axis_angle(n, math.radians(float(deg)))
@@ -238,7 +227,9 @@ def compose_elementary(
     ``frame="body"``: about the moving axes, q_a q_b. An empty list is the identity.
     """
     if frame not in FRAMES:
-        raise ConfigError(f"{where}: expected frame one of {', '.join(FRAMES)}, got {_show(frame)}")
+        raise ConfigError(
+            f"{where}: expected frame one of {', '.join(FRAMES)}, got {fields.show(frame)}"
+        )
     q = quat.identity()
     for i, item in enumerate(items, start=1):
         step = parse_elementary(item, f"{where}, item {i}")
@@ -265,68 +256,78 @@ def _read_orientation(
     value = table[form]
     frame = table.get("frame", "world")
     if frame not in FRAMES:
-        raise _wrong(where, "frame", "one of " + ", ".join(f'"{f}"' for f in FRAMES), frame)
+        raise fields.wrong(where, "frame", "one of " + ", ".join(f'"{f}"' for f in FRAMES), frame)
     if "frame" in table and not relative and form != "compose":
-        raise _error(
+        raise fields.error(
             where,
             "frame",
             "'frame' only with relative = true or compose (it names their axes)",
-            f"frame = {_show(frame)} with {form} and no relative",
+            f"frame = {fields.show(frame)} with {form} and no relative",
         )
     written: float | None = None
 
     if form == "quat":
-        q = np.array(_vector(value, 4, where, "quat", "a quaternion [w, x, y, z]"))
+        q = np.array(fields.vector(value, 4, where, "quat", "a quaternion [w, x, y, z]"))
         n = float(np.linalg.norm(q))
         if n == 0:
-            raise _error(where, "quat", "a unit quaternion [w, x, y, z]", "the zero quaternion")
+            raise fields.error(
+                where, "quat", "a unit quaternion [w, x, y, z]", "the zero quaternion"
+            )
         if abs(n - 1.0) > quat.UNIT_TOLERANCE:
-            raise _error(
+            raise fields.error(
                 where,
                 "quat",
                 f"a unit quaternion (|q| within {quat.UNIT_TOLERANCE:g} of 1)",
-                f"|q| = {n:.9g} for {_show(value)}; give more digits or divide by |q|",
+                f"|q| = {n:.9g} for {fields.show(value)}; give more digits or divide by |q|",
             )
         q = q / n
     elif form == "axis_angle":
-        aa = _table(value, where, "axis_angle", "a table { axis = [x, y, z], deg = angle }")
-        _check_keys(aa, ("axis", "deg"), where, "axis_angle.")
+        aa = fields.table(value, where, "axis_angle", "a table { axis = [x, y, z], deg = angle }")
+        fields.check_keys(aa, ("axis", "deg"), where, "axis_angle.")
         for k in ("axis", "deg"):
             if k not in aa:
-                raise _error(where, f"axis_angle.{k}", "keys 'axis' and 'deg'", f"{_show(aa)}")
-        axis = np.array(_vector(aa["axis"], 3, where, "axis_angle.axis", "a non-zero 3-vector"))
+                raise fields.error(
+                    where, f"axis_angle.{k}", "keys 'axis' and 'deg'", f"{fields.show(aa)}"
+                )
+        axis = np.array(
+            fields.vector(aa["axis"], 3, where, "axis_angle.axis", "a non-zero 3-vector")
+        )
         if not axis.any():
-            raise _error(where, "axis_angle.axis", "a non-zero 3-vector", _show(aa["axis"]))
-        written = _number(aa["deg"], where, "axis_angle.deg", "an angle in degrees")
+            raise fields.error(
+                where, "axis_angle.axis", "a non-zero 3-vector", fields.show(aa["axis"])
+            )
+        written = fields.number(aa["deg"], where, "axis_angle.deg", "an angle in degrees")
         q = quat.from_axis_angle(axis, math.radians(written))
     elif form == "rotvec_deg":
         r = np.array(
-            _vector(value, 3, where, "rotvec_deg", "a rotation vector [x, y, z] in degrees")
+            fields.vector(value, 3, where, "rotvec_deg", "a rotation vector [x, y, z] in degrees")
         )
         written = float(np.linalg.norm(r))
         q = quat.from_rotvec(np.radians(r))
     elif form == "euler":
-        eu = _table(value, where, "euler", 'a table { seq = "ZYX", deg = [a, b, c] }')
-        _check_keys(eu, ("seq", "deg"), where, "euler.")
+        eu = fields.table(value, where, "euler", 'a table { seq = "ZYX", deg = [a, b, c] }')
+        fields.check_keys(eu, ("seq", "deg"), where, "euler.")
         for k in ("seq", "deg"):
             if k not in eu:
-                raise _error(where, f"euler.{k}", "keys 'seq' and 'deg'", f"{_show(eu)}")
+                raise fields.error(
+                    where, f"euler.{k}", "keys 'seq' and 'deg'", f"{fields.show(eu)}"
+                )
         seq = eu["seq"]
         if not isinstance(seq, str) or seq not in EULER_SEQUENCES + tuple(
             s.lower() for s in EULER_SEQUENCES
         ):
-            raise _wrong(
+            raise fields.wrong(
                 where,
                 "euler.seq",
                 "one of " + ", ".join(EULER_SEQUENCES) + " (upper case = intrinsic, moving axes) "
                 "or the same in lower case (extrinsic, fixed axes)",
                 seq,
             )
-        angles = _vector(eu["deg"], 3, where, "euler.deg", "3 angles in degrees")
+        angles = fields.vector(eu["deg"], 3, where, "euler.deg", "3 angles in degrees")
         q = quat.from_euler(np.radians(angles), seq)
     else:  # compose
         if not isinstance(value, list) or not value:
-            raise _wrong(where, "compose", f"a non-empty array of {_ELEMENTARY_FORM}", value)
+            raise fields.wrong(where, "compose", f"a non-empty array of {_ELEMENTARY_FORM}", value)
         # One `frame` names the axes of both the composition and the relative step.
         q = compose_elementary(value, frame, f"{where}: key 'compose'")
     return q, form, written
@@ -352,11 +353,11 @@ def _parse_waypoint(
 ) -> tuple[Waypoint, NDArray[np.float64]]:
     where = f"{source}: waypoint {index}"
     if not isinstance(table, Mapping):
-        raise _wrong(where, "waypoint", "a [[waypoint]] table", table)
-    _check_keys(table, _WAYPOINT_KEYS, where)
-    relative = _bool(table.get("relative", False), where, "relative")
+        raise fields.wrong(where, "waypoint", "a [[waypoint]] table", table)
+    fields.check_keys(table, _WAYPOINT_KEYS, where)
+    relative = fields.boolean(table.get("relative", False), where, "relative")
     r, form, written = _read_orientation(table, where, relative)
-    shortest = _bool(table.get("shortest", True), where, "shortest")
+    shortest = fields.boolean(table.get("shortest", True), where, "shortest")
     if relative:
         # Signs as computed: a chain of relative steps keeps its place on S³ (4 × 90° ends at −1).
         q = (
@@ -370,7 +371,7 @@ def _parse_waypoint(
     if not shortest:
         if relative and written is not None and abs(written) >= 360.0:
             key = "axis_angle.deg" if form == "axis_angle" else "rotvec_deg"
-            raise _error(
+            raise fields.error(
                 where,
                 key,
                 "a turn under 360° with shortest = false (one move is one arc; "
@@ -380,22 +381,24 @@ def _parse_waypoint(
         if relative or prev_known:
             arc = quat.multiply(quat.conjugate(q_prev), q)
             if arc[0] < 0 and np.linalg.norm(arc[1:]) < _FULL_TURN_EPS:
-                raise _error(
+                raise fields.error(
                     where,
                     "shortest",
                     "with shortest = false a move that is less than a full turn",
                     "a full 360° turn (q = -q_prev) about an undefined axis; split it over "
                     "several waypoints or set shortest = true",
                 )
-    hold = _number(table.get("hold", 0.0), where, "hold", "a time in seconds >= 0")
+    hold = fields.number(table.get("hold", 0.0), where, "hold", "a time in seconds >= 0")
     if hold < 0:
-        raise _error(where, "hold", "a time in seconds >= 0", _show(table["hold"]))
+        raise fields.error(where, "hold", "a time in seconds >= 0", fields.show(table["hold"]))
     duration = None
     if "duration" in table:
-        duration = _number(table["duration"], where, "duration", "a time in seconds > 0")
+        duration = fields.number(table["duration"], where, "duration", "a time in seconds > 0")
         if duration <= 0:
-            raise _error(where, "duration", "a time in seconds > 0", _show(table["duration"]))
-    name = _string(table["name"], where, "name") if "name" in table else None
+            raise fields.error(
+                where, "duration", "a time in seconds > 0", fields.show(table["duration"])
+            )
+    name = fields.string(table["name"], where, "name") if "name" in table else None
     wp = Waypoint(
         index=index,
         q=_as_quat(q),
@@ -409,30 +412,30 @@ def _parse_waypoint(
 
 
 def _parse_limits(value: Any, source: str) -> TourLimits:
-    table = _table(value, source, "limits", "a [limits] table")
-    _check_keys(table, tuple(_LIMIT_KEYS), source, "limits.")
-    fields: dict[str, float] = {}
+    table = fields.table(value, source, "limits", "a [limits] table")
+    fields.check_keys(table, tuple(_LIMIT_KEYS), source, "limits.")
+    limits: dict[str, float] = {}
     for key, field in _LIMIT_KEYS.items():
         if key in table:
             unit = "degrees per second" + (" squared" if key.endswith("s2") else "")
             what = f"a number > 0 ({unit})"
-            x = _number(table[key], source, f"limits.{key}", what)
+            x = fields.number(table[key], source, f"limits.{key}", what)
             if x <= 0:
-                raise _error(source, f"limits.{key}", what, _show(table[key]))
-            fields[field] = math.radians(x)
-    return TourLimits(**fields)
+                raise fields.error(source, f"limits.{key}", what, fields.show(table[key]))
+            limits[field] = math.radians(x)
+    return TourLimits(**limits)
 
 
 def parse_tour(data: Mapping[str, Any], source: str = "<string>") -> Tour:
     """A validated :class:`Tour` from parsed TOML (a dict); ``source`` names it in messages."""
-    _check_keys(data, _TOP_KEYS, source)
-    name = _string(data["name"], source, "name") if "name" in data else None
+    fields.check_keys(data, _TOP_KEYS, source)
+    name = fields.string(data["name"], source, "name") if "name" in data else None
     description = (
-        _string(data["description"], source, "description") if "description" in data else None
+        fields.string(data["description"], source, "description") if "description" in data else None
     )
     interpolation = data.get("interpolation", "slerp")
     if interpolation not in INTERPOLATIONS:
-        raise _wrong(
+        raise fields.wrong(
             source,
             "interpolation",
             "one of " + ", ".join(f'"{v}"' for v in INTERPOLATIONS),
@@ -441,16 +444,16 @@ def parse_tour(data: Mapping[str, Any], source: str = "<string>") -> Tour:
     start = quat.identity()
     if "start" in data:
         where = f"{source}: start"
-        table = _table(data["start"], source, "start", "a table with one orientation form")
-        _check_keys(table, _START_KEYS, where)
+        table = fields.table(data["start"], source, "start", "a table with one orientation form")
+        fields.check_keys(table, _START_KEYS, where)
         start = _read_orientation(table, where, relative=False)[0]
     limits = _parse_limits(data["limits"], source) if "limits" in data else TourLimits()
 
     tables = data.get("waypoint", [])
     if not isinstance(tables, list):
-        raise _wrong(source, "waypoint", "an array of [[waypoint]] tables", tables)
+        raise fields.wrong(source, "waypoint", "an array of [[waypoint]] tables", tables)
     if not tables:
-        raise _error(source, "waypoint", "at least one [[waypoint]] table", "none")
+        raise fields.error(source, "waypoint", "at least one [[waypoint]] table", "none")
     waypoints = []
     q_prev = start
     for i, table in enumerate(tables, start=1):
