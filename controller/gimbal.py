@@ -59,7 +59,7 @@ from numpy.typing import ArrayLike, NDArray
 from controller.errors import UnreachableError
 
 # The module's one rotation validator, so that IK accepts exactly what the rest of the math does.
-from controller.quaternion import _as_rotation
+from controller.quaternion import as_rotation
 
 __all__ = ["AXIS_TOLERANCE", "DEFAULT_AXES", "Gimbal"]
 
@@ -293,7 +293,7 @@ class Gimbal:
         UnreachableError
             No branch is inside the limits (the first such target is named).
         """
-        qa = _as_rotation(q, "q")
+        qa = as_rotation(q, "q")
         lead = qa.shape[:-1]
         if near is None:
             flat_near = None
@@ -458,7 +458,7 @@ class Gimbal:
         lock window and inside the limits; otherwise solved sample by sample, which gives the
         same result. An unreachable sample raises ``UnreachableError`` naming its index.
         """
-        qa = _as_rotation(qs, "qs")
+        qa = as_rotation(qs, "qs")
         if qa.ndim != 2:
             raise ValueError(f"qs: expected shape (N, 4), got {qa.shape}")
         n = qa.shape[0]

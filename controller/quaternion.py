@@ -48,6 +48,7 @@ __all__ = [
     "UNIT_TOLERANCE",
     "Quaternion",
     "angle",
+    "as_rotation",
     "canonical",
     "conjugate",
     "delta_body",
@@ -113,8 +114,10 @@ def _require_finite(a: Array, name: str) -> None:
         raise ValueError(f"{name}: expected finite numbers, got {a[idx].tolist()}{_where(idx)}")
 
 
-def _as_rotation(q: ArrayLike, name: str = "q") -> Array:
-    """``q`` as unit quaternion(s): normalized within ``UNIT_TOLERANCE``, else ``ValueError``."""
+def as_rotation(q: ArrayLike, name: str = "q") -> Array:
+    """``q`` as unit quaternion(s), shape (..., 4), float64: normalized when its norm is within
+    ``UNIT_TOLERANCE`` of 1, else ``ValueError`` naming ``name`` (a zero, NaN or far-off norm is
+    never silently fixed). The check every function here that takes a rotation applies."""
     a = _as_vectors(q, name, 4)
     n2 = _norm2(a)
     if n2.size == 0:
@@ -289,7 +292,7 @@ def rotate(q: ArrayLike, v: ArrayLike) -> Array:
     -------
     ndarray, shape (..., 3)
     """
-    a = _as_rotation(q, "q")
+    a = as_rotation(q, "q")
     b = _as_vectors(v, "v", 3)
     _require_finite(b, "v")
     shape = np.broadcast_shapes(a.shape[:-1], b.shape[:-1])
@@ -396,7 +399,7 @@ def to_axis_angle(q: ArrayLike) -> tuple[Array, Array]:
     At angle 0 the axis is (1, 0, 0) by convention (any axis is correct; this one is defined).
     Returns axis of shape (..., 3) and angle of shape (...).
     """
-    a = _as_rotation(q, "q")
+    a = as_rotation(q, "q")
     a = np.where(a[..., :1] < 0, -a, a)
     s = _vector_norm(a[..., 1:])
     ang = 2.0 * np.arctan2(s, a[..., 0])
@@ -427,7 +430,7 @@ def log(q: ArrayLike) -> Array:
     (π, 0, 0) by convention. Accurate to a few ulps at any angle: the angle comes from
     atan2(|v|, w), never from acos(w).
     """
-    a = _as_rotation(q, "q")
+    a = as_rotation(q, "q")
     v = a[..., 1:]
     s = _vector_norm(v)
     half = np.arctan2(s, a[..., 0])
@@ -447,7 +450,7 @@ def from_rotvec(r: ArrayLike) -> Array:
 
 def to_rotvec(q: ArrayLike) -> Array:
     """Rotation vector 2 log(q) of the shorter representative: |r| <= π."""
-    a = _as_rotation(q, "q")
+    a = as_rotation(q, "q")
     return 2.0 * log(np.where(a[..., :1] < 0, -a, a))
 
 
@@ -456,7 +459,7 @@ def delta_body(q1: ArrayLike, q2: ArrayLike, shortest: bool = True) -> Array:
 
     With ``shortest`` (default) |v| <= π and the identity holds up to the sign of q2.
     """
-    rel = multiply(conjugate(_as_rotation(q1, "q1")), _as_rotation(q2, "q2"))
+    rel = multiply(conjugate(as_rotation(q1, "q1")), as_rotation(q2, "q2"))
     return to_rotvec(rel) if shortest else 2.0 * log(rel)
 
 
@@ -466,7 +469,7 @@ def delta_world(q1: ArrayLike, q2: ArrayLike, shortest: bool = True) -> Array:
     Equals ``rotate(q1, delta_body(q1, q2))`` (except for a full turn with ``shortest=False``,
     whose axis is arbitrary: see ``log``). With ``shortest`` (default) |v| <= π.
     """
-    rel = multiply(_as_rotation(q2, "q2"), conjugate(_as_rotation(q1, "q1")))
+    rel = multiply(as_rotation(q2, "q2"), conjugate(as_rotation(q1, "q1")))
     return to_rotvec(rel) if shortest else 2.0 * log(rel)
 
 
@@ -476,8 +479,8 @@ def angle(q1: ArrayLike, q2: ArrayLike) -> Array:
     4 atan2(|q1 − q2|, |q1 + q2|) with q2's sign chosen to be near q1: exact for tiny angles,
     where acos of a dot product near 1 would lose half the digits.
     """
-    a = _as_rotation(q1, "q1")
-    b = _as_rotation(q2, "q2")
+    a = as_rotation(q1, "q1")
+    b = as_rotation(q2, "q2")
     d = np.linalg.norm(a - b, axis=-1)
     s = np.linalg.norm(a + b, axis=-1)
     return 4.0 * np.arctan2(np.minimum(d, s), np.maximum(d, s))
@@ -509,8 +512,8 @@ def slerp(q1: ArrayLike, q2: ArrayLike, t: ArrayLike, shortest: bool = True) -> 
     two rotations exactly π apart (q1 · q2 = 0) the path runs towards q2 as given. slerp(q, −q, t)
     is q with ``shortest`` and a full turn about q's own x axis without it (``log(-1)``).
     """
-    a = _as_rotation(q1, "q1")
-    b = _as_rotation(q2, "q2")
+    a = as_rotation(q1, "q1")
+    b = as_rotation(q2, "q2")
     tt = np.asarray(t, dtype=np.float64)
     _require_finite(tt, "t")
     shape = np.broadcast_shapes(a.shape[:-1], b.shape[:-1], tt.shape)
@@ -575,7 +578,7 @@ def _slerp_exp_log(a: Array, b: Array, t: Array, shortest: bool) -> Array:
 
 def to_matrix(q: ArrayLike) -> Array:
     """Rotation matrix R with R v = rotate(q, v), shape (..., 3, 3)."""
-    a = _as_rotation(q, "q")
+    a = as_rotation(q, "q")
     w, x, y, z = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
     out = np.empty((*a.shape[:-1], 3, 3))
     xx, yy, zz = x * x, y * y, z * z
@@ -764,7 +767,7 @@ def to_euler(q: ArrayLike, seq: str) -> Array:
     angle, accurate everywhere including the second angle near its limits.
     """
     axes, intrinsic = _parse_seq(seq)
-    a = _as_rotation(q, "q")
+    a = as_rotation(q, "q")
     # Solve the extrinsic problem; an intrinsic sequence is the extrinsic one reversed.
     i, j, k = axes[::-1] if intrinsic else axes
     symmetric = i == k

@@ -77,11 +77,6 @@ def _modules() -> tuple[Any, Any, Any]:
     return launch_web, web_viewer, web_server
 
 
-def spectator_cap() -> int:
-    """The most spectators the viewer accepts (its ``_MAX_SPECTATOR_HARD_CAP``; 32 in 4.0.1)."""
-    return int(_modules()[2]._MAX_SPECTATOR_HARD_CAP)
-
-
 def parse_host(host: str) -> str:
     """``host`` as a numeric IP address (``localhost`` means 127.0.0.1).
 
@@ -141,7 +136,7 @@ def launch_bound(
     port : int
         TCP port; 0 picks a free one (read it from the returned socket).
     spectators : int
-        Spectator limit, 0 to :func:`spectator_cap`.
+        Spectator limit, 0 to the viewer's own cap (``_MAX_SPECTATOR_HARD_CAP``, 32 in 4.0.1).
     plugins : list
         Viewer/sim plugins for ``launch_web.launch``.
 

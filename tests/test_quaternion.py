@@ -440,6 +440,7 @@ def _public_calls():
         "delta_body": (quat.delta_body, (q_off, p)),
         "delta_world": (quat.delta_world, (q, p)),
         "angle": (quat.angle, (q_off, p)),
+        "as_rotation": (quat.as_rotation, (q_off,)),
         "slerp": (quat.slerp, (q_off, p, t)),
         "to_matrix": (quat.to_matrix, (q_off,)),
         "from_matrix": (quat.from_matrix, (R,)),
@@ -942,3 +943,11 @@ def test_euler_lock_singular_values_helper_is_consistent():
             # One of ±: the first and third rotations act about the same line.
             assert min(geodesic_angle(q1, q2), geodesic_angle(q1, q3)) < 1e-15, seq
     assert random_unit_vectors(np.random.default_rng(0), 3).shape == (3, 3)
+
+
+def test_as_rotation_normalizes_within_tolerance_and_refuses_beyond():
+    q = np.array([1.0 + 0.5 * quat.UNIT_TOLERANCE, 0.0, 0.0, 0.0])
+    np.testing.assert_allclose(quat.as_rotation(q), [1.0, 0.0, 0.0, 0.0], atol=1e-15)
+    for bad in ([0.0, 0.0, 0.0, 0.0], [1.1, 0.0, 0.0, 0.0], [np.nan, 0.0, 0.0, 1.0]):
+        with pytest.raises(ValueError, match=r"^target: "):
+            quat.as_rotation(bad, "target")

@@ -34,17 +34,6 @@ def run(suite: str, quick: bool = False, out: TextIO | None = None) -> int:
     return 0
 
 
-def median_time(fn: Callable[[], object], number: int, repeat: int) -> float:
-    """Median over ``repeat`` runs of the mean time [s] of ``number`` calls of ``fn``."""
-    samples = []
-    for _ in range(repeat):
-        start = time.perf_counter()
-        for _ in range(number):
-            fn()
-        samples.append((time.perf_counter() - start) / number)
-    return statistics.median(samples)
-
-
 def interleaved(
     contenders: dict[str, Callable[[], object]], number: int, repeat: int
 ) -> dict[str, float]:

@@ -35,7 +35,7 @@ import tomllib
 from collections.abc import Sequence
 from dataclasses import dataclass
 from types import TracebackType
-from typing import Protocol, Self
+from typing import Self
 
 from controller.config import GimbalConfig, JointConfig, parse_config
 from controller.dynamixel import control_table as ct
@@ -175,12 +175,6 @@ def diff(old: str, new: str, source: str) -> str:
 
 
 # --- reading the servos ---------------------------------------------------------------------
-
-
-class ReaderLike(Protocol):
-    """What the calibrate flow needs: ``ticks(joint)`` -> Present Position [ticks]."""
-
-    def ticks(self, joint: JointConfig) -> int: ...
 
 
 class ServoReader:

@@ -225,8 +225,3 @@ def fmt_v(v: Any, digits: int = 3, unit: str = "") -> str:
     """A 3-vector, e.g. ``(+1.000, +0.000, -0.000)``; ``unit`` appended to each component."""
     return "(" + ", ".join(f"{float(c):+.{digits}f}{unit}" for c in np.asarray(v)) + ")"
 
-
-def same_side(q: Any, reference: Any) -> Array:
-    """±q, the sign that lies on ``reference``'s side of S³ (to print two equal poses alike)."""
-    a = np.asarray(q, dtype=np.float64)
-    return -a if float(a @ np.asarray(reference, dtype=np.float64)) < 0 else a
