@@ -93,8 +93,11 @@ def test_a_person_answering_slowly_never_trips_the_watchdog(tmp_path):
         with DynamixelBackend(cfg, 0.01, port=emu.port) as b:
             assert b.watchdog_units == 5  # the 100 ms default
             rows = check_conventions(b, cfg, observer=SlowPerson(0.4), joints=(0,))
-            state = emu.command("state")["servos"]
-        assert rows[0].ok, rows[0]
+            # Asked while still fed: after the check nothing talks to the servos, and on a
+            # loaded machine the question itself may take longer than the 100 ms watchdog.
+            with b.keep_alive():
+                state = emu.command("state")["servos"]
+        assert rows[0].ok, rows[0]  # it followed: no goal refused by a tripped watchdog
         assert state["1"]["bus_watchdog"] == 5  # armed, never tripped (-1)
 
 
