@@ -26,6 +26,13 @@ from dataclasses import dataclass
 from types import TracebackType
 from typing import Protocol, Self, runtime_checkable
 
+__all__ = [
+    "Backend",
+    "JointState",
+    "Joints",
+    "Quat",
+]
+
 Joints = tuple[float, float, float]
 Quat = tuple[float, float, float, float]
 

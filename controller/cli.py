@@ -22,6 +22,12 @@ from controller import __version__
 from controller.commands import COMMANDS
 from controller.errors import GimbalError
 
+__all__ = [
+    "Handler",
+    "build_parser",
+    "main",
+]
+
 Handler = Callable[[argparse.Namespace], int]
 
 

@@ -33,6 +33,20 @@ from controller.toml_fields import (
     wrong,
 )
 
+__all__ = [
+    "DEFAULT_CONFIG",
+    "DEFAULT_MAX_TRACKING_ERROR_DEG",
+    "HOST_BAUD_RATES",
+    "ON_EXIT",
+    "READINGS",
+    "DynamixelConfig",
+    "GimbalConfig",
+    "JointConfig",
+    "SimConfig",
+    "load_config",
+    "parse_config",
+]
+
 #: The config the ``gimbal`` command uses unless told otherwise.
 DEFAULT_CONFIG = Path(__file__).resolve().parent.parent / "config" / "gimbal.toml"
 

@@ -10,6 +10,19 @@ quaternion module is a numpy library first and does not depend on the controller
 
 from __future__ import annotations
 
+__all__ = [
+    "BusTimeoutError",
+    "CommunicationError",
+    "ConfigError",
+    "GimbalError",
+    "HardwareFaultError",
+    "LimitError",
+    "SimulationError",
+    "TrackingError",
+    "UnreachableError",
+    "UnsafeGoalError",
+]
+
 
 class GimbalError(Exception):
     """Base of every error the ``gimbal`` command reports as one clear line."""

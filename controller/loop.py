@@ -54,6 +54,17 @@ from controller.gimbal import Gimbal
 from controller.planner import Tick, Trajectory
 from controller.runlog import RunLog
 
+__all__ = [
+    "DEG",
+    "START_TOLERANCE",
+    "RunResult",
+    "SegmentReport",
+    "TrackingGuard",
+    "execute",
+    "servo_lag",
+    "summary_rows",
+]
+
 DEG = 180.0 / math.pi
 #: A reading a backend did not take, in the log (nan).
 _MISSING = (math.nan, math.nan, math.nan)

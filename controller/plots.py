@@ -17,6 +17,11 @@ from pathlib import Path
 
 import numpy as np
 
+__all__ = [
+    "plot_run",
+    "read_log",
+]
+
 
 def read_log(path: str | Path) -> dict[str, np.ndarray]:
     """A run log's columns by name (floats), as its header names them."""

@@ -18,6 +18,11 @@ from controller.backend import Backend
 from controller.config import GimbalConfig
 from controller.errors import ConfigError
 
+__all__ = [
+    "BACKENDS",
+    "open_backend",
+]
+
 
 def _sim(cfg: GimbalConfig, period: float, **_: Any) -> Backend:
     from sim.model import PHYSICS_STEP, check_config

@@ -32,6 +32,13 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any, Self
 
+__all__ = [
+    "COLUMNS",
+    "EXTRA_COLUMNS",
+    "RunLog",
+    "versions",
+]
+
 COLUMNS = (
     "t",
     "plan_w", "plan_x", "plan_y", "plan_z",

@@ -16,6 +16,18 @@ from __future__ import annotations
 
 import math
 
+__all__ = [
+    "Quat",
+    "Vec3",
+    "angle",
+    "conj",
+    "from_axis_angle",
+    "mul",
+    "rotate",
+    "slerp",
+    "to_euler_zyx",
+]
+
 Quat = tuple[float, float, float, float]
 Vec3 = tuple[float, float, float]
 

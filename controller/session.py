@@ -27,6 +27,13 @@ from controller.registry import open_backend
 from controller.runlog import RunLog
 from controller.tour import Tour, load_tour
 
+__all__ = [
+    "Outcome",
+    "lead_for",
+    "run_tour",
+    "watch",
+]
+
 
 @dataclass(frozen=True)
 class Outcome:

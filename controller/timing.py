@@ -45,6 +45,21 @@ from numpy.typing import ArrayLike, NDArray
 
 from controller.errors import LimitError, UnreachableError
 
+__all__ = [
+    "SMOOTHING_WINDOW",
+    "TABLE_STEP",
+    "Array",
+    "Kinematics",
+    "MotionLimits",
+    "Path",
+    "PathGrid",
+    "TimeLaw",
+    "Usage",
+    "sample_path",
+    "time_law",
+    "usage_of",
+]
+
 Array = NDArray[np.float64]
 
 #: Width of the smoothing window [s]: jerk is bounded by about 2 a / W.

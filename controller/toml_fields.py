@@ -21,6 +21,21 @@ from typing import Any
 
 from controller.errors import ConfigError
 
+__all__ = [
+    "boolean",
+    "check_keys",
+    "error",
+    "kind",
+    "loads_toml",
+    "number",
+    "read_toml",
+    "show",
+    "string",
+    "table",
+    "vector",
+    "wrong",
+]
+
 
 def loads_toml(text: str, source: str) -> dict[str, Any]:
     """Parse TOML text; a syntax error becomes a ``ConfigError`` naming ``source``, line, column."""

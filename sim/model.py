@@ -43,6 +43,25 @@ import mujoco
 from controller.dynamixel import control_table
 from controller.errors import ConfigError
 
+__all__ = [
+    "ACTUATORS",
+    "GIMBAL_XML",
+    "JOINTS",
+    "MODELS_DIR",
+    "MODEL_AXES",
+    "PHYSICS_STEP",
+    "SERVOS_TOML",
+    "SERVO_CASES",
+    "SERVO_GROUP",
+    "Firmware",
+    "GimbalModel",
+    "ServoModel",
+    "check_config",
+    "load_gimbal",
+    "load_servo_models",
+    "servo_model",
+]
+
 MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
 GIMBAL_XML = MODELS_DIR / "gimbal.xml"
 SERVOS_TOML = MODELS_DIR / "servos.toml"

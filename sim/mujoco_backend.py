@@ -36,6 +36,11 @@ from controller.backend import Joints, JointState
 from controller.errors import ConfigError, SimulationError
 from sim.model import ACTUATORS, JOINTS, SERVO_GROUP, GimbalModel, load_gimbal
 
+__all__ = [
+    "VELOCITY_UNIT",
+    "MujocoBackend",
+]
+
 #: Present Velocity unit of the X series, 0.229 rev/min [rad/s] (e-Manual X control table).
 VELOCITY_UNIT = 0.229 * 2 * math.pi / 60
 

@@ -18,6 +18,14 @@ import os
 
 import numpy as np
 
+__all__ = [
+    "CAMERAS",
+    "LiveView",
+    "Recorder",
+    "choose_gl",
+    "render_frame",
+]
+
 #: Cameras defined in models/gimbal.xml.
 CAMERAS = ("oblique", "front")
 

@@ -36,6 +36,13 @@ from typing import Any
 
 from controller.errors import ConfigError
 
+__all__ = [
+    "START_TIMEOUT",
+    "bind_socket",
+    "launch_bound",
+    "parse_host",
+]
+
 #: How long the viewer thread may take to bind and start listening [s] (seen: ~0.1 s).
 START_TIMEOUT = 10.0
 

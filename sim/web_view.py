@@ -41,6 +41,16 @@ import numpy as np
 from controller.errors import ConfigError
 from sim import web_bind
 
+__all__ = [
+    "CAMERA",
+    "LABEL_POS",
+    "SEND_HZ",
+    "SPECTATORS",
+    "LabelEvent",
+    "WebView",
+    "exposure_warning",
+]
+
 try:
     from mujoco.studio import messages, plugin
 except ImportError as _exc:  # the CLI prints this one line instead of a traceback

@@ -42,6 +42,17 @@ from controller.dynamixel import control_table as ct
 from controller.dynamixel.bus import COMM_SUCCESS, REAL_SDK, Bus, Sdk
 from controller.errors import CommunicationError, ConfigError
 
+__all__ = [
+    "MAX_TURN_DEG",
+    "MIN_TURN_DEG",
+    "JointCalibration",
+    "ServoReader",
+    "axis_words",
+    "calibrate_joint",
+    "diff",
+    "edit_config_text",
+]
+
 #: A hand turn smaller than this is not trusted to tell the direction [deg].
 MIN_TURN_DEG = 5.0
 #: A turn larger than this could be the other way round modulo one revolution [deg].

@@ -45,6 +45,17 @@ from controller.config import GimbalConfig
 from controller.dynamixel import control_table as ct
 from controller.gimbal import Gimbal
 
+__all__ = [
+    "SETTLE_TICKS",
+    "JointCheck",
+    "Observer",
+    "Seen",
+    "Step",
+    "Vec3",
+    "axis_in_world",
+    "check_conventions",
+]
+
 Vec3 = tuple[float, float, float]
 #: A joint has settled when no reading moves by more than this for SETTLE_TICKS ticks [rad].
 _STEADY = 1.5 * 2 * math.pi / ct.TICKS_PER_REV

@@ -22,6 +22,19 @@ import stat
 from dataclasses import dataclass
 from pathlib import Path
 
+__all__ = [
+    "LATENCY_WARN_MS",
+    "LATE_REPLY_MS",
+    "SYSFS_USB_SERIAL",
+    "PortAccess",
+    "SerialPort",
+    "latency_file",
+    "latency_fix",
+    "latency_timer",
+    "port_access",
+    "serial_ports",
+]
+
 #: Where the kernel's usb-serial driver exposes the FTDI latency timer [ms].
 SYSFS_USB_SERIAL = Path("/sys/bus/usb-serial/devices")
 #: Above this the doctor warns [ms].
