@@ -13,7 +13,7 @@ rejected with the list of valid ones, so a typo never silently falls back to a d
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -140,29 +140,12 @@ def load_config(path: str | Path = DEFAULT_CONFIG) -> GimbalConfig:
 
 
 def parse_config(data: Mapping[str, Any], source: str = "<string>") -> GimbalConfig:
-    """Validate parsed TOML into a :class:`GimbalConfig`."""
+    """Validate parsed TOML into a :class:`GimbalConfig` (the sections by :data:`_SECTIONS`,
+    the joints by :func:`_joint`)."""
     check_keys(data, _TOP, source)
-    gimbal = table(data.get("gimbal", {}), source, "gimbal", "a table")
-    check_keys(gimbal, ("name",), f"{source}: [gimbal]")
-    control = table(data.get("control", {}), source, "control", "a table")
-    where = f"{source}: [control]"
-    check_keys(control, ("rate_hz", "on_exit", "read", "max_tracking_error_deg"), where)
-    rate = _positive(control.get("rate_hz", 100), where, "rate_hz", "a rate in Hz, 1 to 1000")
-    if not 1 <= rate <= 1000:
-        raise wrong(where, "rate_hz", "a rate in Hz, 1 to 1000", control["rate_hz"])
-    on_exit = string(control.get("on_exit", "release"), where, "on_exit")
-    if on_exit not in ON_EXIT:
-        raise wrong(where, "on_exit", " or ".join(f'"{v}"' for v in ON_EXIT), on_exit)
-    read = _readings(control.get("read", ["position"]), where)
-    tracking = _positive(
-        control.get("max_tracking_error_deg", DEFAULT_MAX_TRACKING_ERROR_DEG),
-        where,
-        "max_tracking_error_deg",
-        "an angle > 0 [°]",
+    gimbal, control, limits, dyn, sim = (
+        _section(data, source, name) for name in ("gimbal", "control", "limits", "dynamixel", "sim")
     )
-    limits = table(data.get("limits", {}), source, "limits", "a table")
-    where = f"{source}: [limits]"
-    check_keys(limits, ("max_angular_velocity_deg_s", "max_angular_acceleration_deg_s2"), where)
     joints = data.get("joint")
     if not isinstance(joints, list) or len(joints) != 3:
         raise ConfigError(
@@ -173,51 +156,19 @@ def parse_config(data: Mapping[str, Any], source: str = "<string>") -> GimbalCon
     ids = [j.id for j in parsed]
     if len(set(ids)) != 3:
         raise ConfigError(f"{source}: [[joint]]: expected three different servo ids, got {ids}")
-    dyn = table(data.get("dynamixel", {}), source, "dynamixel", "a table")
-    where = f"{source}: [dynamixel]"
-    check_keys(dyn, ("port", "baudrate"), where)
-    baud = dyn.get("baudrate", 1_000_000)
-    if isinstance(baud, bool) or not isinstance(baud, int) or baud not in HOST_BAUD_RATES:
-        raise wrong(
-            where, "baudrate", "one of " + ", ".join(str(b) for b in HOST_BAUD_RATES),
-            dyn["baudrate"],
-        )  # fmt: skip
-    sim = table(data.get("sim", {}), source, "sim", "a table")
-    where = f"{source}: [sim]"
-    check_keys(sim, ("supply_voltage", "coulomb_friction"), where)
     cfg = GimbalConfig(
         source=source,
-        name=string(gimbal.get("name", "gimbal"), f"{source}: [gimbal]", "name"),
-        rate_hz=rate,
-        on_exit=on_exit,
-        max_angular_velocity=math.radians(
-            _positive(
-                limits.get("max_angular_velocity_deg_s", 120),
-                f"{source}: [limits]",
-                "max_angular_velocity_deg_s",
-                "a speed > 0 [°/s]",
-            )
-        ),
-        max_angular_acceleration=math.radians(
-            _positive(
-                limits.get("max_angular_acceleration_deg_s2", 360),
-                f"{source}: [limits]",
-                "max_angular_acceleration_deg_s2",
-                "an acceleration > 0 [°/s²]",
-            )
-        ),
+        name=gimbal["name"],
+        rate_hz=control["rate_hz"],
+        on_exit=control["on_exit"],
+        max_angular_velocity=math.radians(limits["max_angular_velocity_deg_s"]),
+        max_angular_acceleration=math.radians(limits["max_angular_acceleration_deg_s2"]),
         joints=parsed,  # type: ignore[arg-type]
-        read=read,
-        max_tracking_error=math.radians(tracking),
-        dynamixel=DynamixelConfig(
-            port=string(dyn.get("port", "/dev/ttyUSB0"), f"{source}: [dynamixel]", "port"),
-            baudrate=int(baud),
-        ),
+        read=control["read"],
+        max_tracking_error=math.radians(control["max_tracking_error_deg"]),
+        dynamixel=DynamixelConfig(port=dyn["port"], baudrate=dyn["baudrate"]),
         sim=SimConfig(
-            supply_voltage=_positive(
-                sim.get("supply_voltage", 12.0), where, "supply_voltage", "a voltage > 0 [V]"
-            ),
-            coulomb_friction=boolean(sim.get("coulomb_friction", True), where, "coulomb_friction"),
+            supply_voltage=sim["supply_voltage"], coulomb_friction=sim["coulomb_friction"]
         ),
     )
     try:
@@ -229,6 +180,75 @@ def parse_config(data: Mapping[str, Any], source: str = "<string>") -> GimbalCon
             f"(outer ⊥ middle ⊥ inner), got {axes} ({err})"
         ) from None
     return cfg
+
+
+@dataclass(frozen=True)
+class _Key:
+    """One key of a config section: its value when absent (already parsed, in the file's
+    units) and how a given value is checked: ``parse(value, where, key) -> parsed``."""
+
+    default: Any
+    parse: Callable[[Any, str, str], Any]
+
+
+def _greater_than_zero(what: str) -> Callable[[Any, str, str], float]:
+    return lambda value, where, key: _positive(value, where, key, what)
+
+
+def _rate(value: Any, where: str, key: str) -> float:
+    what = "a rate in Hz, 1 to 1000"
+    rate = _positive(value, where, key, what)
+    if not 1 <= rate <= 1000:
+        raise wrong(where, key, what, value)
+    return rate
+
+
+def _on_exit(value: Any, where: str, key: str) -> str:
+    choice = string(value, where, key)
+    if choice not in ON_EXIT:
+        raise wrong(where, key, " or ".join(f'"{v}"' for v in ON_EXIT), choice)
+    return choice
+
+
+def _baud(value: Any, where: str, key: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value not in HOST_BAUD_RATES:
+        raise wrong(where, key, "one of " + ", ".join(str(b) for b in HOST_BAUD_RATES), value)
+    return value
+
+
+#: Every section but [[joint]]: key -> (default, check). The file's units (degrees, Hz, V).
+_SECTIONS: Mapping[str, Mapping[str, _Key]] = {
+    "gimbal": {"name": _Key("gimbal", string)},
+    "control": {
+        "rate_hz": _Key(100.0, _rate),
+        "on_exit": _Key("release", _on_exit),
+        "read": _Key(("position",), lambda value, where, key: _readings(value, where)),
+        "max_tracking_error_deg": _Key(
+            float(DEFAULT_MAX_TRACKING_ERROR_DEG), _greater_than_zero("an angle > 0 [°]")
+        ),
+    },
+    "limits": {
+        "max_angular_velocity_deg_s": _Key(120.0, _greater_than_zero("a speed > 0 [°/s]")),
+        "max_angular_acceleration_deg_s2": _Key(
+            360.0, _greater_than_zero("an acceleration > 0 [°/s²]")
+        ),
+    },
+    "dynamixel": {"port": _Key("/dev/ttyUSB0", string), "baudrate": _Key(1_000_000, _baud)},
+    "sim": {
+        "supply_voltage": _Key(12.0, _greater_than_zero("a voltage > 0 [V]")),
+        "coulomb_friction": _Key(True, boolean),
+    },
+}
+
+
+def _section(data: Mapping[str, Any], source: str, name: str) -> dict[str, Any]:
+    """Section ``name`` of ``data`` checked key by key against :data:`_SECTIONS` (unknown keys
+    refused with the valid ones), absent keys at their defaults."""
+    keys = _SECTIONS[name]
+    raw = table(data.get(name, {}), source, name, "a table")
+    where = f"{source}: [{name}]"
+    check_keys(raw, tuple(keys), where)
+    return {k: key.parse(raw[k], where, k) if k in raw else key.default for k, key in keys.items()}
 
 
 #: What a tick can read: every backend reads position; velocity and effort on request.
