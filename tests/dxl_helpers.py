@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from sim.emulator import Emulator, VirtualServo
-from sim.protocol2 import BROADCAST_ID, Instruction, Packet
+from sim.emulator.protocol2 import BROADCAST_ID, Instruction, Packet
 
 ROOT = Path(__file__).resolve().parent.parent
 GIMBAL_TOML = ROOT / "config" / "gimbal.toml"

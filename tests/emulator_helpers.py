@@ -9,7 +9,7 @@ from contextlib import contextmanager
 from dynamixel_sdk import PacketHandler, PortHandler
 
 from sim.emulator import Emulator
-from sim.protocol2 import CorruptPacket, Packet, PacketParser
+from sim.emulator.protocol2 import CorruptPacket, Packet, PacketParser
 
 # Control-table addresses used by the tests (X-series, e-Manual).
 ADDR_TORQUE_ENABLE = 64

@@ -91,7 +91,7 @@ def test_a_normal_end_lets_the_last_goal_be_reached(tmp_path):
     """No settle time, on the MuJoCo servos (which trail a moving goal): the loop ends while they
     are still short of the plan's end. A clean exit keeps the planned final goal (a hold at the
     present position would freeze them short of it), waits until they stop, then releases."""
-    from sim.mujoco_plant import MujocoPlant, servo_specs
+    from sim.emulator.plant import MujocoPlant, servo_specs
 
     cfg = load_config(GIMBAL_TOML)
     tour = tmp_path / "quick.toml"
@@ -322,7 +322,7 @@ def test_real_gimbal_connects_and_holds(request):
 def test_tour_through_the_bus_drives_the_mujoco_gimbal(tmp_path):
     """The whole hardware path on the simulated gimbal: SDK -> pty -> emulator -> MuJoCo."""
     from sim.emulator import Emulator
-    from sim.mujoco_plant import MujocoPlant, servo_specs
+    from sim.emulator.plant import MujocoPlant, servo_specs
 
     cfg = load_config(GIMBAL_TOML)
     tour = short_tour(tmp_path)
@@ -421,7 +421,7 @@ def test_a_stray_status_packet_in_a_fast_sync_read_is_dropped(emu):
     (dynamixel-sdk 4.1's fastSyncRead raises IndexError on it). The bus matches replies itself:
     the stray is dropped and counted, the real reply taken, no retry."""
     from controller.dynamixel.bus import Bus
-    from sim.protocol2 import status_packet
+    from sim.emulator.protocol2 import status_packet
 
     bus = Bus(emu.port, 1_000_000)
     bus.open()

@@ -6,11 +6,15 @@ this machine is; only the SDK's own (real-time) timeouts are used, to observe mi
 
 from __future__ import annotations
 
+import argparse
 import io
 import math
 import os
+import subprocess
+import sys
 import termios
 import threading
+from pathlib import Path
 
 import pytest
 import serial
@@ -25,7 +29,9 @@ from dynamixel_sdk import (
 
 from controller.dynamixel import control_table as ct
 from sim.emulator import Emulator, FakeClock, ServoSpec, serve
-from sim.protocol2 import (
+from sim.emulator.cli import build_parser as emulator_parser
+from sim.emulator.cli import main as emulator_main
+from sim.emulator.protocol2 import (
     ALERT,
     BROADCAST_ID,
     ErrorCode,
@@ -571,23 +577,77 @@ def test_context_exit_joins_thread_and_closes_fds(clock):
             os.fstat(fd)
 
 
-def test_serve_prints_port_and_stops(clock):
-    out = io.StringIO()
+def test_serve_runs_setup_on_the_open_pty_and_stops(clock):
     stop = threading.Event()
-    thread = threading.Thread(target=serve, kwargs={"out": out, "stop": stop})
+    ports: list[str] = []
+    thread = threading.Thread(
+        target=serve, kwargs={"setup": lambda emu: ports.append(emu.port), "stop": stop}
+    )
     thread.start()
     try:
         for _ in range(200):
-            if out.getvalue():
+            if ports:
                 break
             stop.wait(0.01)
-        path = out.getvalue().splitlines()[0]
+        (path,) = ports
         assert path.startswith("/dev/")
         assert os.path.exists(path)
     finally:
         stop.set()
         thread.join(timeout=5)
     assert not thread.is_alive()
+
+
+def test_command_line_prints_port_and_stops():
+    out = io.StringIO()
+    stop = threading.Event()
+    thread = threading.Thread(target=emulator_main, args=([],), kwargs={"out": out, "stop": stop})
+    thread.start()
+    try:
+        for _ in range(200):
+            if len(out.getvalue().splitlines()) >= 2:
+                break
+            stop.wait(0.01)
+        path, banner = out.getvalue().splitlines()
+        assert path.startswith("/dev/")
+        assert os.path.exists(path)
+        assert banner == (
+            f"emulating 1: XL430-W250, 2: XL430-W250, 3: XL430-W250 at 1000000 bps on {path}; "
+            "Ctrl-C to stop"
+        )
+    finally:
+        stop.set()
+        thread.join(timeout=5)
+    assert not thread.is_alive()
+
+
+def test_gimbal_emulate_and_python_m_sim_emulator_have_the_same_flags():
+    from controller.cli import build_parser as gimbal_parser
+
+    sub = next(a for a in gimbal_parser()._actions if isinstance(a, argparse._SubParsersAction))
+
+    def flags(parser: argparse.ArgumentParser) -> list[tuple[str, object]]:
+        return sorted((s, a.default) for a in parser._actions for s in a.option_strings)
+
+    assert flags(sub.choices["emulate"]) == flags(emulator_parser())
+
+
+def test_python_m_sim_emulator_does_not_import_the_gimbal_command_line():
+    code = (
+        "import runpy, sys\n"
+        "sys.argv = ['sim.emulator', '--help']\n"
+        "try:\n"
+        "    runpy.run_module('sim.emulator', run_name='__main__', alter_sys=True)\n"
+        "except SystemExit:\n"
+        "    pass\n"
+        "print(sorted(m for m in sys.modules if m.startswith(('controller.cli', "
+        "'controller.commands'))))\n"
+    )
+    root = Path(__file__).resolve().parent.parent
+    done = subprocess.run([sys.executable, "-c", code], cwd=root, capture_output=True,
+                          text=True, timeout=60, check=True)  # fmt: skip
+    assert "--late-replies" in done.stdout
+    assert done.stdout.splitlines()[-1] == "[]"
 
 
 def test_emulator_rejects_unknown_baud_and_duplicate_ids():

@@ -17,10 +17,18 @@ import pytest
 from dynamixel_sdk import COMM_RX_TIMEOUT, COMM_SUCCESS, GroupSyncRead, PacketHandler, PortHandler
 
 from controller.cli import main as gimbal
-from controller.commands.emulate import _late
 from controller.dynamixel import control_table as ct
-from sim.emulator import Emulator, FakeClock, ServoSpec, serve
-from sim.protocol2 import ALERT, ErrorCode, Instruction, Packet, PacketParser, instruction_packet
+from sim.emulator import Emulator, FakeClock, ServoSpec
+from sim.emulator.cli import _late
+from sim.emulator.cli import main as emulator_main
+from sim.emulator.protocol2 import (
+    ALERT,
+    ErrorCode,
+    Instruction,
+    Packet,
+    PacketParser,
+    instruction_packet,
+)
 from tests.emulator_helpers import (
     ADDR_BUS_WATCHDOG,
     ADDR_GOAL_POSITION,
@@ -475,7 +483,7 @@ def test_control_channel_works_with_the_physics_plant():
 def test_control_loop_in_process_answers_one_json_line_each(clock):
     out = io.StringIO()
     script = io.StringIO("state\nduplicate all 2\nadapter-latency 0.01\nclear\n\nquit\nstate\n")
-    assert serve(control=True, inp=script, out=out) == 0
+    assert emulator_main(["--control"], inp=script, out=out) == 0
     port, banner, *replies = out.getvalue().splitlines()
     assert port.startswith("/dev/") and "quit to stop" in banner
     parsed = [json.loads(r) for r in replies]

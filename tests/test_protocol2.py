@@ -7,7 +7,7 @@ from dynamixel_sdk.protocol2_packet_handler import Protocol2PacketHandler
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from sim.protocol2 import (
+from sim.emulator.protocol2 import (
     HEADER,
     CorruptPacket,
     Instruction,

@@ -16,7 +16,7 @@ from controller.config import load_config
 from controller.errors import ConfigError
 from controller.runlog import COLUMNS, EXTRA_COLUMNS
 from controller.session import run_tour
-from sim.servo_motion import ProfilePlant
+from sim.emulator.servo_motion import ProfilePlant
 from tests.dxl_helpers import config_with
 
 READ_ALL = {'read = ["position"]': 'read = ["position", "velocity", "effort"]'}

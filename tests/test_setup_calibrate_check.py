@@ -33,7 +33,7 @@ from controller.dynamixel.convention_check import Seen, Step, check_conventions
 from controller.dynamixel.tools import find_lone_servo, scan
 from controller.errors import BusTimeoutError, ConfigError
 from sim.emulator import Emulator, ProfilePlant, ServoSpec, VirtualServo
-from sim.mujoco_plant import MujocoPlant, servo_specs
+from sim.emulator.plant import MujocoPlant, servo_specs
 from tests.dxl_helpers import GIMBAL_TOML, config_with
 from tests.emulator_helpers import ADDR_TORQUE_ENABLE, sdk_port
 

@@ -30,9 +30,9 @@ from controller.planner import plan
 from controller.runlog import RunLog
 from controller.session import lead_for, run_tour
 from controller.tour import load_tour
+from sim.emulator.plant import MujocoPlant, servo_specs
 from sim.model import JOINTS
 from sim.mujoco_backend import MujocoBackend
-from sim.mujoco_plant import MujocoPlant, servo_specs
 from tests.dxl_helpers import GIMBAL_TOML, RecordingEmulator
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -2,12 +2,13 @@
 
 Usage::
 
-    from sim.servo_motion import FakeClock, ProfilePlant
+    from sim.emulator.servo_motion import FakeClock, ProfilePlant
     plant = ProfilePlant({1: 2048.0, 2: 2048.0})   # servo id -> start [ticks]: the default plant
     clock = FakeClock(); clock.advance(0.5)         # time for tests that must not wait
 
-A :class:`Plant` is what the emulator asks for present positions and tells about goals and
-torque; :mod:`sim.mujoco_plant` is the one whose motion is the MuJoCo gimbal's.
+A :class:`Plant` is what the virtual servos (:mod:`sim.emulator.virtual_servo`) ask for present
+positions and tell about goals and torque; :mod:`sim.emulator.plant` is the one whose motion is the
+MuJoCo gimbal's.
 """
 
 from __future__ import annotations

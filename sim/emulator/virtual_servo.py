@@ -12,8 +12,33 @@ that a boot (outside Position Control Mode) or the Clear instruction sets so tha
 part comes back within one turn, 0 ~ 4095: the servo forgot its turn count, the shaft did not
 move. Goal Position is mapped back the same way.
 
-The pty, framing and fault injection around it are :mod:`sim.emulator`'s; the choices where the
-e-Manual is silent are listed there.
+Which servos hear a packet, and what each instruction does on the bus, are
+:mod:`sim.emulator.bus`'s; the pty, wire timing and fault injection :mod:`sim.emulator.server`'s.
+
+Choices where the e-Manual is silent, made here (documented so tests can rely on them):
+
+- A non-zero write to Bus Watchdog while it reads -1 (tripped) is refused with Data Range Error,
+  as is any Goal item; writing 0 clears it.
+- Torque Enable = 1 while a Shutdown error is latched is refused with Result Fail.
+- Firmware below 38: any read or write that touches Bus Watchdog(98) is an Access Error.
+- Turn count: the servo reports the plant's position less a multiple of 4096 (``turn_offset``)
+  plus Homing Offset. A boot outside Position Control Mode, and the Clear instruction, choose
+  the multiple that puts the encoder part within 0 ~ 4095; Homing Offset is not touched, Goal
+  Position is mapped through the same offset (a Clear shifts the Goal Position register with it,
+  so nothing moves). Position Control Mode keeps the plant's count over a boot (the e-Manual's
+  single-turn reset there is not emulated).
+- A boot (reboot or power cycle alike: the servo cannot tell them apart) puts RAM to its
+  defaults, Indirect Address included, torque off, errors cleared, turns forgotten as above;
+  Status Return Level returns to the ServoSpec's value, the servo's default.
+- Indirect Data n reads the byte at Indirect Address n, all bytes of one read from one snapshot
+  of the table; a target inside Indirect Data reads that item's own stored byte (the initial
+  map makes each Indirect Data a plain byte), a target past 251 reads 0. Writes go through to
+  the target register with its access, range and limits; a multi-byte register must be written
+  whole in one packet (any Indirect Data order), else Data Length Error; a target no register
+  holds is an Access Error. Indirect Address accepts 64 ~ 661 with torque on (the X-series
+  e-Manual locks only the EEPROM area).
+- External Ports, Indirect Address/Data 29 ~ 56 and Present Load physics are not emulated
+  (Access Error or zero).
 """
 
 from __future__ import annotations
@@ -24,12 +49,8 @@ from dataclasses import dataclass
 
 from controller.dynamixel import control_table as ct
 from controller.dynamixel.control_table import HardwareError, ModelSpec, OperatingMode
-from sim.protocol2 import (
-    ALERT,
-    ErrorCode,
-    Instruction,
-)
-from sim.servo_motion import Limits, Plant
+from sim.emulator.protocol2 import ALERT, ErrorCode, Instruction
+from sim.emulator.servo_motion import Limits, Plant
 
 #: Bytes of the emulated address space (up to Indirect Data 28 at 251); reads beyond it are
 #: Access Errors. Unused addresses inside it (e.g. 148 ~ 167) read 0 and refuse writes.
@@ -48,7 +69,6 @@ _WATCHDOG_ADDRESS = 98
 _INDIRECT_DATA = range(ct.INDIRECT_DATA_BASE, ct.INDIRECT_DATA_BASE + ct.INDIRECT_COUNT)
 #: Discard a partial packet after this much silence [s] (a real servo's inter-byte timeout).
 INTER_BYTE_TIMEOUT = 0.05
-_POLL = 0.005
 _POSITION_MODES = frozenset(
     {OperatingMode.POSITION, OperatingMode.EXTENDED_POSITION, OperatingMode.CURRENT_BASED_POSITION}
 )
@@ -99,7 +119,8 @@ def from_raw(data: bytes, signed: bool) -> int:
 
 
 class VirtualServo:
-    """The control table and state of one emulated servo (all access under the emulator lock)."""
+    """The control table and state of one emulated servo (no lock of its own: the emulator's
+    server holds its lock around every call)."""
 
     def __init__(
         self,
@@ -130,7 +151,7 @@ class VirtualServo:
         self.values: dict[str, int] = {}
         #: Ticks subtracted from the plant's position (a multiple of 4096; see the module docs).
         self.turn_offset = 0
-        #: Clock time before which the servo ignores the bus (still booting), see the emulator.
+        #: Clock time before which the servo ignores the bus (still booting), see the bus.
         self.silent_until = -math.inf
         self._owner: list[str | None] = [None] * TABLE_SIZE
         for name, reg in spec.registers.items():

@@ -4,7 +4,7 @@ Usage::
 
     from controller.config import load_config
     from sim.emulator import Emulator
-    from sim.mujoco_plant import MujocoPlant, servo_specs
+    from sim.emulator.plant import MujocoPlant, servo_specs
 
     cfg = load_config("config/gimbal.toml")
     with Emulator(servo_specs(cfg), plant=MujocoPlant(cfg)) as emu:
@@ -29,16 +29,15 @@ force over stall torque.
 from __future__ import annotations
 
 import math
-import threading
 import time
 from collections.abc import Sequence
-from typing import IO
 
 import mujoco
 
 from controller.config import GimbalConfig
 from controller.dynamixel import control_table as ct
-from sim.emulator import Limits, ServoSpec, serve
+from sim.emulator.servo_motion import Limits
+from sim.emulator.virtual_servo import ServoSpec
 from sim.model import ACTUATORS, JOINTS, check_config, load_gimbal
 
 _TICKS_PER_RAD = ct.TICKS_PER_REV / (2 * math.pi)
@@ -185,18 +184,3 @@ class MujocoPlant:
     def _apply(self, k: int, t: float) -> None:
         rate = self._rate[k] if t < self._rate_until[k] else 0.0
         self.gimbal.data.ctrl[self._act[k]] = self._goal[k] + self._d_over_p[k] * rate
-
-
-def serve_physics(
-    cfg: GimbalConfig,
-    *,
-    baudrate: int = 1_000_000,
-    wire_timing: bool = False,
-    out: IO[str] | None = None,
-    stop: threading.Event | None = None,
-) -> int:
-    """:func:`sim.emulator.serve` with the config's servos moved by the MuJoCo gimbal."""
-    return serve(
-        servo_specs(cfg), baudrate=baudrate, wire_timing=wire_timing, plant=MujocoPlant(cfg),
-        note=f", moved by the MuJoCo gimbal ({cfg.source})", out=out, stop=stop,
-    )  # fmt: skip

@@ -2,7 +2,7 @@
 
 Usage::
 
-    from sim.protocol2 import Instruction, PacketParser, instruction_packet
+    from sim.emulator.protocol2 import Instruction, PacketParser, instruction_packet
 
     wire = instruction_packet(1, Instruction.PING)      # FF FF FD 00 01 03 00 01 19 4E
     parser = PacketParser()
