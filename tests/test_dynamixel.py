@@ -7,6 +7,7 @@ short. What reached the servos is read from :class:`tests.dxl_helpers.RecordingE
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import replace
 from pathlib import Path
 
@@ -299,6 +300,19 @@ def test_a_goal_far_from_the_trusted_position_is_refused_and_not_sent(tmp_path):
         b.write_goal((start[0] + 0.01 * cfg.joints[0].max_velocity, start[1], start[2]))
         emu.settle()
         assert len(emu.events("goal", 1)) == sent + 1
+        # After a host hiccup (80 ms without a goal or a reading) the plan has moved on 80 ms
+        # more: that goal is planned too, and passes; twice that jump right after a goal and a
+        # fresh reading does not.
+        v = cfg.joints[0].max_velocity
+        b.read()
+        time.sleep(0.08)
+        hiccup = start[0] + 0.01 * v + 0.09 * v
+        b.write_goal((hiccup, start[1], start[2]))
+        emu.settle()
+        assert len(emu.events("goal", 1)) == sent + 2
+        b.read()
+        with pytest.raises(UnsafeGoalError):
+            b.write_goal((hiccup + 0.2 * v, start[1], start[2]))
 
 
 # --- a real gimbal -----------------------------------------------------------------------------

@@ -41,7 +41,8 @@ What the backend does that bare SDK loops usually do not:
 - Nothing from the wire is trusted: :mod:`controller.dynamixel.bus` matches every reply; here a
   reading that implies a joint moved faster than its servo can (no-load speed at the supply,
   × 1.5) since the last trusted reading is refused and read again; no goal is written farther
-  from the last trusted position than the plan's lead plus a period of motion (× 1.5, + 2°).
+  from the last trusted position than the plan can move in its lead, a period and the time
+  since that reading or the last goal (at the joint's speed limit, × 1.5, + 2°).
 - No jump at start: torque only after Goal Position = Present Position.
 - The Bus Watchdog is armed with torque, so the servos stop on their own when this host hangs or
   dies; while a command waits for a person (:meth:`DynamixelBackend.keep_alive`) a heartbeat
@@ -288,6 +289,7 @@ class DynamixelBackend:
         self._now = 0.0
         self._deadline: float | None = None
         self._goal: dict[int, int] = {}
+        self._goal_t = time.monotonic()  # when the last goal was written (or torque came on)
         self._tick_map: tuple[tuple[int, int, float, float, int, int, int], ...] = ()
         self._remap()
 
@@ -604,7 +606,7 @@ class DynamixelBackend:
         for j in self.joints:
             self._holding.add(j.id)
             self.bus.write(j.id, j.spec, "Torque_Enable", 1, j.label)
-        self._deadline = time.monotonic()
+        self._deadline = self._goal_t = time.monotonic()
 
     def disable_torque(self) -> None:
         """Torque off on every servo (each write checked)."""
@@ -647,19 +649,23 @@ class DynamixelBackend:
         scale = ct.TICKS_PER_REV / (2.0 * math.pi)
         trusted, bound, holding = self._trusted, self._goal_bound, self._holding
         now = time.monotonic()
+        since_goal = now - self._goal_t
         for (i, sign, _, offset, centre, lo, hi), a in zip(self._tick_map, (a0, a1, a2),
                                                             strict=True):  # fmt: skip
             tick = round(centre + sign * (a + offset) * scale)
             tick = lo if tick < lo else hi if tick > hi else tick
             near = trusted.get(i) if i in holding else None  # limp: the goal moves nothing
             if near is not None:
+                # The plan moves on in real time: a late tick (a host hiccup) puts its goal
+                # farther ahead, by the time since the last goal or reading, not by more.
                 rate, reach = bound[i]
-                allowed = reach + rate * (now - near[1])
+                allowed = reach + rate * max(now - near[1], since_goal)
                 if abs(tick + (ct.CENTER_TICK - centre) - near[0]) > allowed:
                     self._refuse_goal(i, tick + ct.CENTER_TICK - centre, near[0], allowed)
             goal[i] = tick
         self.bus.sync_write(*_GOAL_POSITION, goal, "Goal Position")
         self._goal = goal
+        self._goal_t = now
 
     def _refuse_goal(self, dxl_id: int, tick: int, near: int, allowed: float) -> None:
         j = next(j for j in self.joints if j.id == dxl_id)
