@@ -58,7 +58,7 @@ class RecordingEmulator(Emulator):
     """:class:`sim.emulator.Emulator` plus ``record``: a list of :class:`Event` in bus order.
 
     It hooks the emulator's packet dispatch and reply-fault decision (private methods of a test
-    double in this repository, documented in sim/emulator.py); nothing else changes."""
+    double in this repository, documented in sim/emulator/server.py); nothing else changes."""
 
     def __init__(self, *args: object, **kwargs: object) -> None:
         super().__init__(*args, **kwargs)  # type: ignore[arg-type]
