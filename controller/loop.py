@@ -81,8 +81,8 @@ def servo_lag(model: str, supply_voltage: float | None = None, p_gain: int | Non
     """
     spec = control_table.model(model)
     gain = p_gain if p_gain is not None else spec.defaults["Position_P_Gain"]
-    voltage = supply_voltage if supply_voltage is not None else spec.nominal_voltage
-    omega0 = spec.no_load_speed_rad_s * voltage / spec.nominal_voltage
+    voltage = supply_voltage if supply_voltage is not None else spec.nominal_voltage_v
+    omega0 = spec.no_load_speed_rad_s * voltage / spec.nominal_voltage_v
     ticks_per_rad = control_table.TICKS_PER_REV / (2 * math.pi)
     full_scale, divisor = control_table.PWM_FULL_SCALE, control_table.POSITION_P_GAIN_DIVISOR
     return full_scale * divisor / (gain * ticks_per_rad * omega0)

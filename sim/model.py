@@ -99,7 +99,7 @@ class ServoModel:
     name: str
     nominal_voltage_v: float
     stall_torque_nm: float
-    no_load_speed: float  # [rad/s] at nominal_voltage_v
+    no_load_speed_rad_s: float  # [rad/s] at nominal_voltage_v
     gear_ratio: float
     mass_kg: float
     position_p_gain: int
@@ -119,7 +119,7 @@ class ServoModel:
     @property
     def motor_constant(self) -> float:
         """Output-side K = V_nom / ω₀ [N m/A = V s/rad]."""
-        return self.nominal_voltage_v / self.no_load_speed
+        return self.nominal_voltage_v / self.no_load_speed_rad_s
 
     @property
     def resistance(self) -> float:
@@ -170,7 +170,7 @@ class GimbalModel:
 
 #: ServoModel fields taken from controller/dynamixel/control_table.py rather than servos.toml.
 _FROM_CONTROL_TABLE = (
-    "nominal_voltage_v", "stall_torque_nm", "no_load_speed", "position_p_gain",
+    "nominal_voltage_v", "stall_torque_nm", "no_load_speed_rad_s", "position_p_gain",
     "position_d_gain", "pwm_limit",
 )  # fmt: skip
 _SERVO_KEYS = (
@@ -236,9 +236,9 @@ def load_servo_models(path: Path = SERVOS_TOML) -> dict[str, ServoModel]:
             sources[key] = table_source
         out[name] = ServoModel(
             name=name,
-            nominal_voltage_v=spec.nominal_voltage,
-            stall_torque_nm=spec.stall_torque,
-            no_load_speed=spec.no_load_speed_rad_s,
+            nominal_voltage_v=spec.nominal_voltage_v,
+            stall_torque_nm=spec.stall_torque_nm,
+            no_load_speed_rad_s=spec.no_load_speed_rad_s,
             gear_ratio=v["gear_ratio"],
             mass_kg=v["mass_kg"],
             position_p_gain=int(spec.defaults["Position_P_Gain"]),
@@ -313,7 +313,7 @@ def load_gimbal(
         act.set_to_dcmotor(
             motorconst=[0.0, 0.0],
             resistance=0.0,
-            nominal=[servo.nominal_voltage_v, servo.stall_torque_nm, servo.no_load_speed],
+            nominal=[servo.nominal_voltage_v, servo.stall_torque_nm, servo.no_load_speed_rad_s],
             controller=servo.controller(supply_voltage),
             ctrlspec=int(mujoco.mjtCtrlInput.mjINPUT_POS),
         )

@@ -409,7 +409,7 @@ def test_profile_velocity_zero_moves_at_no_load_speed_or_velocity_limit(bus, clo
     # XL430: Velocity Limit 265 x 0.229 = 60.7 rev/min exceeds the 57 rev/min no-load speed.
     spec = ct.XL430_W250
     limit = ct.velocity_to_ticks_s(spec.defaults["Velocity_Limit"])
-    cap = min(limit, spec.no_load_speed / 60 * ct.TICKS_PER_REV)
+    cap = min(limit, spec.no_load_speed_rpm / 60 * ct.TICKS_PER_REV)
     assert cap < limit
     clock.advance(0.5)
     moved = 2048 - ok(ph.read4ByteTxRx(port, 2, ADDR_PRESENT_POSITION))

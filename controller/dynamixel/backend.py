@@ -484,8 +484,8 @@ class DynamixelBackend:
 
         per_rad = ct.TICKS_PER_REV / (2 * math.pi)
         for j in self.joints:
-            volts = self._voltage.get(j.id) or j.spec.nominal_voltage
-            no_load = j.spec.no_load_speed_rad_s * max(volts, 1.0) / j.spec.nominal_voltage
+            volts = self._voltage.get(j.id) or j.spec.nominal_voltage_v
+            no_load = j.spec.no_load_speed_rad_s * max(volts, 1.0) / j.spec.nominal_voltage_v
             self._max_speed[j.id] = SPEED_MARGIN * no_load * per_rad
             lead = servo_lag(j.spec.name, volts)
             rate = SPEED_MARGIN * j.max_velocity * per_rad  # [ticks/s]

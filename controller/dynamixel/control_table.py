@@ -324,12 +324,12 @@ class ModelSpec:
         e.g. ``"XL430-W250"``.
     model_number : int
         Value of Model Number(0).
-    nominal_voltage : float
+    nominal_voltage_v : float
         The recommended supply the torque/speed figures below refer to [V].
-    stall_torque : float
-        Stall torque at ``nominal_voltage`` [N·m] (datasheet).
-    no_load_speed : float
-        No-load speed at ``nominal_voltage`` [rev/min] (datasheet).
+    stall_torque_nm : float
+        Stall torque at ``nominal_voltage_v`` [N·m] (datasheet).
+    no_load_speed_rpm : float
+        No-load speed at ``nominal_voltage_v`` [rev/min] (datasheet).
     registers : Mapping[str, Register]
         The full control table of this model.
     defaults : Mapping[str, int]
@@ -347,9 +347,9 @@ class ModelSpec:
 
     name: str
     model_number: int
-    nominal_voltage: float
-    stall_torque: float
-    no_load_speed: float
+    nominal_voltage_v: float
+    stall_torque_nm: float
+    no_load_speed_rpm: float
     registers: Mapping[str, Register]
     defaults: Mapping[str, int]
     ranges: Mapping[str, tuple[int, int]]
@@ -362,7 +362,7 @@ class ModelSpec:
     @property
     def no_load_speed_rad_s(self) -> float:
         """No-load speed at the nominal voltage [rad/s]."""
-        return self.no_load_speed * 2.0 * math.pi / 60.0
+        return self.no_load_speed_rpm * 2.0 * math.pi / 60.0
 
 
 # Ranges shared by all five models (e-Manual "Range" column).
@@ -430,9 +430,9 @@ def _model(
     name: str,
     model_number: int,
     *,
-    voltage: float,
-    stall_torque: float,
-    no_load_speed: float,
+    voltage_v: float,
+    stall_torque_nm: float,
+    no_load_speed_rpm: float,
     extra: Mapping[str, Register],
     defaults: Mapping[str, int],
     ranges: Mapping[str, tuple[int, int]],
@@ -447,9 +447,9 @@ def _model(
     return ModelSpec(
         name=name,
         model_number=model_number,
-        nominal_voltage=voltage,
-        stall_torque=stall_torque,
-        no_load_speed=no_load_speed,
+        nominal_voltage_v=voltage_v,
+        stall_torque_nm=stall_torque_nm,
+        no_load_speed_rpm=no_load_speed_rpm,
         registers=MappingProxyType(registers),
         defaults=MappingProxyType({**_COMMON_DEFAULTS, **defaults}),
         ranges=MappingProxyType({**_COMMON_RANGES, **ranges}),
@@ -465,9 +465,9 @@ XL430_W250 = _model(
     "XL430-W250",
     1060,
     # Specifications: 1.4 N·m (11.1 V, 1.3 A); 57 rev/min (11.1 V). Recommended 11.1 V.
-    voltage=11.1,
-    stall_torque=1.4,
-    no_load_speed=57.0,
+    voltage_v=11.1,
+    stall_torque_nm=1.4,
+    no_load_speed_rpm=57.0,
     extra=_XL430_EXTRA,
     defaults={
         "Temperature_Limit": 72,
@@ -495,9 +495,9 @@ XM430_W350 = _model(
     "XM430-W350",
     1020,
     # Specifications: 4.1 N·m (12.0 V, 2.3 A); 46 rev/min (12.0 V). Recommended 12.0 V.
-    voltage=12.0,
-    stall_torque=4.1,
-    no_load_speed=46.0,
+    voltage_v=12.0,
+    stall_torque_nm=4.1,
+    no_load_speed_rpm=46.0,
     extra=_CURRENT_MODEL_EXTRA_MA_269,
     defaults={
         "Temperature_Limit": 80,
@@ -533,9 +533,9 @@ XL330_M288 = _model(
     "XL330-M288",
     1200,
     # Specifications: 0.52 N·m (5.0 V, 1.47 A); 103 rev/min (5.0 V). Recommended 5.0 V.
-    voltage=5.0,
-    stall_torque=0.52,
-    no_load_speed=103.0,
+    voltage_v=5.0,
+    stall_torque_nm=0.52,
+    no_load_speed_rpm=103.0,
     extra=_CURRENT_MODEL_EXTRA_MA_1,
     defaults={
         "Temperature_Limit": 70,
@@ -569,9 +569,9 @@ XC330_M288 = _model(
     "XC330-M288",
     1240,
     # Specifications: 0.93 N·m (5.0 V, 1.80 A); 81 rev/min (5.0 V). Recommended 5.0 V.
-    voltage=5.0,
-    stall_torque=0.93,
-    no_load_speed=81.0,
+    voltage_v=5.0,
+    stall_torque_nm=0.93,
+    no_load_speed_rpm=81.0,
     extra=_CURRENT_MODEL_EXTRA_MA_1,
     defaults={
         "Temperature_Limit": 70,
@@ -603,9 +603,9 @@ XM540_W270 = _model(
     "XM540-W270",
     1120,
     # Specifications: 10.6 N·m (12.0 V, 4.4 A); 30 rev/min (12.0 V). Recommended 12.0 V.
-    voltage=12.0,
-    stall_torque=10.6,
-    no_load_speed=30.0,
+    voltage_v=12.0,
+    stall_torque_nm=10.6,
+    no_load_speed_rpm=30.0,
     extra=_CURRENT_MODEL_EXTRA_MA_269,
     defaults={
         "Temperature_Limit": 80,

@@ -161,7 +161,7 @@ class VirtualServo:
         self.values["ID"] = key
         self.values["Baud_Rate"] = baud_index
         self.hardware_error = 0
-        self.input_voltage = spec.nominal_voltage if voltage is None else voltage  # [V]
+        self.input_voltage = spec.nominal_voltage_v if voltage is None else voltage  # [V]
         #: Boots since the emulator started (the power-on below not counted).
         self.boots = -1
         self.boot(now)
@@ -243,7 +243,7 @@ class VirtualServo:
 
     def _max_speed(self) -> float:
         """The fastest the profile may go [ticks/s]: no-load speed capped by Velocity Limit."""
-        no_load = self.spec.no_load_speed / 60.0 * ct.TICKS_PER_REV
+        no_load = self.spec.no_load_speed_rpm / 60.0 * ct.TICKS_PER_REV
         limit = self.values["Velocity_Limit"]
         return min(no_load, ct.velocity_to_ticks_s(limit)) if limit > 0 else no_load
 
