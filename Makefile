@@ -1,6 +1,7 @@
 # Two commands for a fresh clone (only Python >= 3.11 needed):
 #   make demo   sets up .venv and runs the main job: a simulated tour, plotted to runs/basic.png
-#   make test   sets up .venv (with the test and bench extras) and runs ruff + the whole suite
+#   make test   sets up .venv (with the test and bench extras), checks lint and formatting (ruff),
+#               and runs the whole suite
 PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
@@ -18,6 +19,7 @@ demo: $(BIN)/gimbal
 
 test: $(BIN)/gimbal
 	$(BIN)/ruff check controller sim tests models
+	$(BIN)/ruff format --check controller sim tests models
 	$(BIN)/python -m pytest
 
 bench: $(BIN)/gimbal

@@ -52,9 +52,16 @@ DEFAULT_CONFIG = Path(__file__).resolve().parent.parent / "config" / "gimbal.tom
 
 _TOP = ("gimbal", "control", "limits", "joint", "dynamixel", "sim")
 _JOINT = (
-    "name", "axis", "range_deg", "servo", "id", "offset_deg", "sign",
-    "max_velocity_deg_s", "max_acceleration_deg_s2",
-)  # fmt: skip
+    "name",
+    "axis",
+    "range_deg",
+    "servo",
+    "id",
+    "offset_deg",
+    "sign",
+    "max_velocity_deg_s",
+    "max_acceleration_deg_s2",
+)
 ON_EXIT = ("release", "hold")
 #: Servo baud rates the host can use: the X series' rates except 4.5 Mbps, which
 #: dynamixel-sdk's PortHandler cannot set (its getCFlagBaud has no such rate).

@@ -125,8 +125,12 @@ class TrackingGuard:
             "and holding: check for a blocked ring, or a servo that lost torque or rebooted "
             "(gimbal check moves each joint alone); if the gimbal is just slow, raise [control] "
             f"max_tracking_error_deg in {self.source}",
-            joint=self.names[i], t=t, measured_deg=meas, planned_deg=want, limit_deg=limit,
-        )  # fmt: skip
+            joint=self.names[i],
+            t=t,
+            measured_deg=meas,
+            planned_deg=want,
+            limit_deg=limit,
+        )
 
 
 def _decimals(limit_deg: float) -> int:
@@ -204,9 +208,19 @@ class _Tracker:
     """Errors, per-segment statistics and the log row of each reading (plain floats)."""
 
     __slots__ = (
-        "effort", "first", "fk_max", "forward", "guard", "limit", "log", "measure", "previous",
-        "rate", "segments", "velocity",
-    )  # fmt: skip
+        "effort",
+        "first",
+        "fk_max",
+        "forward",
+        "guard",
+        "limit",
+        "log",
+        "measure",
+        "previous",
+        "rate",
+        "segments",
+        "velocity",
+    )
 
     def __init__(
         self,
@@ -247,18 +261,34 @@ class _Tracker:
         else:
             previous, rate = self.previous, self.rate
             self.segments[plan.segment].add(
-                err, (p0 - previous[0]) * rate, (p1 - previous[1]) * rate,
+                err,
+                (p0 - previous[0]) * rate,
+                (p1 - previous[1]) * rate,
                 (p2 - previous[2]) * rate,
-            )  # fmt: skip
+            )
         self.previous = state.position
         if fk_err > self.fk_max:
             self.fk_max = fk_err
         if self.log is not None:
             row = (
-                t, *plan.q, *achieved, err, *q_fk, fk_err,
-                goal[0] * DEG, goal[1] * DEG, goal[2] * DEG, p0 * DEG, p1 * DEG, p2 * DEG,
-                n0 * DEG, n1 * DEG, n2 * DEG, plan.segment, abs(self.measure(n1)),
-            )  # fmt: skip
+                t,
+                *plan.q,
+                *achieved,
+                err,
+                *q_fk,
+                fk_err,
+                goal[0] * DEG,
+                goal[1] * DEG,
+                goal[2] * DEG,
+                p0 * DEG,
+                p1 * DEG,
+                p2 * DEG,
+                n0 * DEG,
+                n1 * DEG,
+                n2 * DEG,
+                plan.segment,
+                abs(self.measure(n1)),
+            )
             if self.velocity:
                 v = state.velocity or _MISSING
                 row += (v[0] * DEG, v[1] * DEG, v[2] * DEG)
@@ -368,10 +398,13 @@ def _why(error: GimbalError) -> dict[str, object]:
         "reason": f"tracking error: joint {error.joint} {apart:.{n}f}° from the plan "
         f"(limit {error.limit_deg:g}°) at t = {error.t:.2f} s",
         "tracking": {
-            "joint": error.joint, "t": error.t, "measured_deg": error.measured_deg,
-            "planned_deg": error.planned_deg, "limit_deg": error.limit_deg,
+            "joint": error.joint,
+            "t": error.t,
+            "measured_deg": error.measured_deg,
+            "planned_deg": error.planned_deg,
+            "limit_deg": error.limit_deg,
         },
-    }  # fmt: skip
+    }
 
 
 def _hold_here(backend: Backend) -> None:
@@ -397,13 +430,22 @@ def _result(
     limit = tuple(math.degrees(v) for v in trajectory.limits.joint_velocity)
     reports = []
     for i, (seg, stats) in enumerate(zip(trajectory.segments, segments, strict=True)):
-        reports.append(SegmentReport(
-            index=i, kind=seg.kind, waypoints=seg.waypoints, name=seg.name, t0=seg.t0, t1=seg.t1,
-            rms_err_deg=stats.rms, max_err_deg=stats.max, final_err_deg=stats.last,
-            peak_joint_speed_deg_s=tuple(math.degrees(v) for v in stats.speed),  # type: ignore[arg-type]
-            joint_speed_limit_deg_s=limit,  # type: ignore[arg-type]
-            closest_lock=seg.min_singularity,
-        ))  # fmt: skip
+        reports.append(
+            SegmentReport(
+                index=i,
+                kind=seg.kind,
+                waypoints=seg.waypoints,
+                name=seg.name,
+                t0=seg.t0,
+                t1=seg.t1,
+                rms_err_deg=stats.rms,
+                max_err_deg=stats.max,
+                final_err_deg=stats.last,
+                peak_joint_speed_deg_s=tuple(math.degrees(v) for v in stats.speed),  # type: ignore[arg-type]
+                joint_speed_limit_deg_s=limit,  # type: ignore[arg-type]
+                closest_lock=seg.min_singularity,
+            )
+        )
     count = sum(s.count for s in segments)
     sumsq = sum(s.sumsq for s in segments)
     last = next((s.last for s in reversed(segments) if s.count), 0.0)
@@ -422,8 +464,18 @@ def _result(
 
 def summary_rows(result: RunResult) -> list[list[str]]:
     """The per-segment table ``gimbal run`` prints (strings, header first)."""
-    rows = [["#", "segment", "time [s]", "RMS err [°]", "max err [°]", "final [°]",
-             "peak joint speed [°/s] / limit", "lock measure"]]  # fmt: skip
+    rows = [
+        [
+            "#",
+            "segment",
+            "time [s]",
+            "RMS err [°]",
+            "max err [°]",
+            "final [°]",
+            "peak joint speed [°/s] / limit",
+            "lock measure",
+        ]
+    ]
     for r in result.segments:
         label = (
             f"{r.kind} → {','.join(map(str, r.waypoints))}"
@@ -433,9 +485,16 @@ def summary_rows(result: RunResult) -> list[list[str]]:
         if r.name:
             label += f" ({r.name})"
         peak = "/".join(f"{v:.0f}" for v in r.peak_joint_speed_deg_s)
-        rows.append([
-            str(r.index), label[:44], f"{r.t1 - r.t0:.2f}", f"{r.rms_err_deg:.3f}",
-            f"{r.max_err_deg:.3f}", f"{r.final_err_deg:.3f}",
-            f"{peak} / {max(r.joint_speed_limit_deg_s):.0f}", f"{r.closest_lock:.3f}",
-        ])  # fmt: skip
+        rows.append(
+            [
+                str(r.index),
+                label[:44],
+                f"{r.t1 - r.t0:.2f}",
+                f"{r.rms_err_deg:.3f}",
+                f"{r.max_err_deg:.3f}",
+                f"{r.final_err_deg:.3f}",
+                f"{peak} / {max(r.joint_speed_limit_deg_s):.0f}",
+                f"{r.closest_lock:.3f}",
+            ]
+        )
     return rows

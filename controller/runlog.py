@@ -41,16 +41,32 @@ __all__ = [
 
 COLUMNS = (
     "t",
-    "plan_w", "plan_x", "plan_y", "plan_z",
-    "achieved_w", "achieved_x", "achieved_y", "achieved_z",
+    "plan_w",
+    "plan_x",
+    "plan_y",
+    "plan_z",
+    "achieved_w",
+    "achieved_x",
+    "achieved_y",
+    "achieved_z",
     "err_deg",
-    "fk_w", "fk_x", "fk_y", "fk_z",
+    "fk_w",
+    "fk_x",
+    "fk_y",
+    "fk_z",
     "fk_err_deg",
-    "cmd_0", "cmd_1", "cmd_2",
-    "meas_0", "meas_1", "meas_2",
-    "plan_0", "plan_1", "plan_2",
-    "segment", "lock",
-)  # fmt: skip
+    "cmd_0",
+    "cmd_1",
+    "cmd_2",
+    "meas_0",
+    "meas_1",
+    "meas_2",
+    "plan_0",
+    "plan_1",
+    "plan_2",
+    "segment",
+    "lock",
+)
 
 
 #: Optional columns after COLUMNS, by the reading that fills them.

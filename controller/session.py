@@ -115,9 +115,16 @@ def run_tour(
         with RunLog(log_path, meta, extra=cfg.extra_readings) as run_log:
             try:
                 result = execute(
-                    trajectory, device, gimbal, run_log, lead, settle, progress,
-                    on_tick=on_tick, tracking=TrackingGuard.from_config(cfg),
-                )  # fmt: skip
+                    trajectory,
+                    device,
+                    gimbal,
+                    run_log,
+                    lead,
+                    settle,
+                    progress,
+                    on_tick=on_tick,
+                    tracking=TrackingGuard.from_config(cfg),
+                )
             finally:
                 # The bus' own account (retries, strays, drains, ...), also of a run that failed.
                 link = getattr(device, "link_stats", None)

@@ -171,9 +171,10 @@ def build() -> str:
     # A fixed world frame at a corner of the base plate: x red, y green, z blue.
     corner = (0.09, -0.09, 0.013)
     for nm, step, col in (
-        ("x", (0.06, 0, 0), "1 .1 .1 1"), ("y", (0, 0.06, 0), ".1 .85 .15 1"),
+        ("x", (0.06, 0, 0), "1 .1 .1 1"),
+        ("y", (0, 0.06, 0), ".1 .85 .15 1"),
         ("z", (0, 0, 0.06), ".15 .3 1 1"),
-    ):  # fmt: skip
+    ):
         end = tuple(c + d for c, d in zip(corner, step, strict=True))
         a(
             f'    <geom name="world_{nm}" class="visual" type="cylinder" size="0.003" '
@@ -236,7 +237,10 @@ def build() -> str:
         )
     # Axis rods on +x (red) and +y (green), massless: the payload's axes readable from any view.
     rod_end = PAYLOAD_HALF + 0.035
-    for nm, end, col in (("x", (rod_end, 0, 0), "1 .1 .1 1"), ("y", (0, rod_end, 0), ".1 .85 .15 1")):
+    for nm, end, col in (
+        ("x", (rod_end, 0, 0), "1 .1 .1 1"),
+        ("y", (0, rod_end, 0), ".1 .85 .15 1"),
+    ):
         start = tuple(PAYLOAD_HALF * (1 if e else 0) for e in end)
         a(
             f'          <geom name="axis_{nm}" class="visual" type="cylinder" size="0.003" '

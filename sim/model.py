@@ -170,12 +170,20 @@ class GimbalModel:
 
 #: ServoModel fields taken from controller/dynamixel/control_table.py rather than servos.toml.
 _FROM_CONTROL_TABLE = (
-    "nominal_voltage_v", "stall_torque_nm", "no_load_speed_rad_s", "position_p_gain",
-    "position_d_gain", "pwm_limit",
-)  # fmt: skip
+    "nominal_voltage_v",
+    "stall_torque_nm",
+    "no_load_speed_rad_s",
+    "position_p_gain",
+    "position_d_gain",
+    "pwm_limit",
+)
 _SERVO_KEYS = (
-    "gear_ratio", "mass_kg", "rotor_inertia_kgm2", "coulomb_friction_nm", "viscous_friction_nms",
-)  # fmt: skip
+    "gear_ratio",
+    "mass_kg",
+    "rotor_inertia_kgm2",
+    "coulomb_friction_nm",
+    "viscous_friction_nms",
+)
 
 
 def _checked(table: Mapping[str, object], keys: Sequence[str], where: str) -> dict[str, float]:

@@ -33,6 +33,7 @@ import mujoco
 import numpy as np
 
 from controller.backend import Joints, JointState
+from controller.dynamixel import control_table
 from controller.errors import ConfigError, SimulationError
 from sim.model import ACTUATORS, JOINTS, SERVO_GROUP, GimbalModel, load_gimbal
 
@@ -42,8 +43,7 @@ __all__ = [
 ]
 
 #: Present Velocity unit of the X series, 0.229 rev/min [rad/s] (e-Manual X control table).
-VELOCITY_UNIT = 0.229 * 2 * math.pi / 60
-
+VELOCITY_UNIT = control_table.VELOCITY_UNIT_RPM * 2 * math.pi / 60
 
 
 def _as_slice(index: np.ndarray, what: str) -> slice:

@@ -68,9 +68,14 @@ class Recorder:
     """
 
     def __init__(
-        self, path: str, model: object, fps: float = 25.0, camera: str = "oblique",
-        width: int = 480, height: int = 360,
-    ) -> None:  # fmt: skip
+        self,
+        path: str,
+        model: object,
+        fps: float = 25.0,
+        camera: str = "oblique",
+        width: int = 480,
+        height: int = 360,
+    ) -> None:
         self.path, self.model, self.fps, self.camera = path, model, fps, camera
         self.width, self.height = width, height
         self.frames: list[np.ndarray] = []
@@ -103,9 +108,12 @@ class Recorder:
 
             images = [Image.fromarray(f) for f in self.frames]
             images[0].save(
-                self.path, save_all=True, append_images=images[1:],
-                duration=round(1000 / self.fps), loop=0,
-            )  # fmt: skip
+                self.path,
+                save_all=True,
+                append_images=images[1:],
+                duration=round(1000 / self.fps),
+                loop=0,
+            )
             return
         try:
             import imageio.v3 as iio

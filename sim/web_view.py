@@ -161,9 +161,11 @@ class WebView:
         from mujoco.studio import viewer_protocol
 
         config = viewer_protocol.ViewerConfig(
-            gfx="web", title="Gimbal: classroom view", http_port=self._port_asked,
+            gfx="web",
+            title="Gimbal: classroom view",
+            http_port=self._port_asked,
             open_browser=False,
-        )  # fmt: skip
+        )
         self._plugin = _GimbalScene(self.label)
         self._handle, self._sock = web_bind.launch_bound(
             config, self.host, self._port_asked, self.spectators, plugins=[self._plugin]
@@ -317,9 +319,13 @@ class _GimbalScene(plugin.ViewerPlugin):
             return
         geom = mujoco.MjvGeom()
         mujoco.mjv_initGeom(
-            geom, mujoco.mjtGeom.mjGEOM_LABEL, np.zeros(3), np.array(LABEL_POS),
-            np.eye(3).ravel(), np.ones(4, np.float32),
-        )  # fmt: skip
+            geom,
+            mujoco.mjtGeom.mjGEOM_LABEL,
+            np.zeros(3),
+            np.array(LABEL_POS),
+            np.eye(3).ravel(),
+            np.ones(4, np.float32),
+        )
         geom.label = self._label.encode()[:99].decode(errors="ignore")  # mjvGeom.label: 100 bytes
         geoms.append(geom)
         self._geom = geom

@@ -40,9 +40,9 @@ hold = 0.1
 @dataclass(frozen=True)
 class Event:
     """One thing seen on the bus. ``kind``: "goal" (a Goal Position reaching a servo), "write"
-    (any other unicast write), "hw_read" (a group read that carries Hardware Error Status: of it
-alone, or the tick's read of Indirect Data), "fault" (a
-    reply dropped, corrupted or delayed by injection)."""
+        (any other unicast write), "hw_read" (a group read that carries Hardware Error Status: of it
+    alone, or the tick's read of Indirect Data), "fault" (a
+        reply dropped, corrupted or delayed by injection)."""
 
     kind: str
     t: float  # time.monotonic() [s]
@@ -86,9 +86,18 @@ class RecordingEmulator(Emulator):
             return
         servo.refresh(self.clock())
         v = servo.values
-        self.record.append(Event(kind, time.monotonic(), dxl_id, address, value,
-                                 v["Present_Position"], v["Torque_Enable"],
-                                 servo.hardware_error))  # fmt: skip
+        self.record.append(
+            Event(
+                kind,
+                time.monotonic(),
+                dxl_id,
+                address,
+                value,
+                v["Present_Position"],
+                v["Torque_Enable"],
+                servo.hardware_error,
+            )
+        )
 
     def _note(self, pkt: Packet) -> None:
         p = bytes(pkt.params)
@@ -96,8 +105,9 @@ class RecordingEmulator(Emulator):
         if inst == Instruction.WRITE and len(p) >= 3 and pkt.id != BROADCAST_ID:
             address = p[0] | p[1] << 8
             value = int.from_bytes(p[2:], "little", signed=True)
-            self._event("goal" if address == ADDR_GOAL_POSITION else "write", pkt.id, address,
-                        value)  # fmt: skip
+            self._event(
+                "goal" if address == ADDR_GOAL_POSITION else "write", pkt.id, address, value
+            )
         elif inst == Instruction.SYNC_WRITE and len(p) >= 4:
             address, length = p[0] | p[1] << 8, p[2] | p[3] << 8
             if address != ADDR_GOAL_POSITION:

@@ -102,9 +102,12 @@ def test_a_position_shaped_stray_is_no_hardware_error():
 
 @pytest.mark.parametrize(
     ("late", "then"),
-    [("Hardware_Error_Status", "Present_Position"), ("Present_Position", "Hardware_Error_Status"),
-     ("Present_Position", "Moving")],
-)  # fmt: skip
+    [
+        ("Hardware_Error_Status", "Present_Position"),
+        ("Present_Position", "Hardware_Error_Status"),
+        ("Present_Position", "Moving"),
+    ],
+)
 def test_a_late_reply_is_never_taken_for_the_next_request(late, then):
     """A reply the adapter delivers after the timeout (here 150 ms; the bus waits ~34 ms) is
     drained or dropped as a stray, whenever it comes: the next read gets its own reply."""
@@ -163,8 +166,11 @@ def test_a_reply_lost_among_strays_names_the_late_replies_not_the_cable():
         bus = _bus(emu, retries=1)
         try:
             emu.drop_replies(1)
-            with pytest.raises(BusTimeoutError, match=r"servo 1 .*other packets came in its "
-                               r"place.*latency timer: 16 ms, assumed"):  # fmt: skip
+            with pytest.raises(
+                BusTimeoutError,
+                match=r"servo 1 .*other packets came in its "
+                r"place.*latency timer: 16 ms, assumed",
+            ):
                 bus.sync_read(IDS, LABELS, 132, 4, "Present Position", fast=False)
         finally:
             bus.close()
@@ -192,8 +198,10 @@ def test_old_firmware_without_fast_sync_read_uses_plain_reads_and_says_so():
     said: list[str] = []
     cfg = load_config(GIMBAL_TOML)
     specs = [ServoSpec(i, firmware=44) for i in IDS]
-    with Emulator(specs) as emu, DynamixelBackend(cfg, 0.01, port=emu.port,
-                                                  notify=said.append) as b:  # fmt: skip
+    with (
+        Emulator(specs) as emu,
+        DynamixelBackend(cfg, 0.01, port=emu.port, notify=said.append) as b,
+    ):
         assert b.fast_read is False
         b.enable_torque()
         b.tick()
@@ -204,9 +212,14 @@ def test_old_firmware_without_fast_sync_read_uses_plain_reads_and_says_so():
 def test_firmware_without_a_bus_watchdog_is_refused():
     cfg = load_config(GIMBAL_TOML)
     specs = [ServoSpec(i, firmware=37 if i == 2 else 48) for i in IDS]
-    with Emulator(specs) as emu, pytest.raises(HardwareFaultError,
-                                               match=r"servo 2 \(middle\).*firmware v37 has no "
-                                               r"Bus Watchdog.*v38"):  # fmt: skip
+    with (
+        Emulator(specs) as emu,
+        pytest.raises(
+            HardwareFaultError,
+            match=r"servo 2 \(middle\).*firmware v37 has no "
+            r"Bus Watchdog.*v38",
+        ),
+    ):
         DynamixelBackend(cfg, 0.01, port=emu.port).__enter__()
 
 
@@ -239,9 +252,20 @@ def test_a_servo_that_reboots_mid_run_stops_it_at_the_next_reading(tmp_path, cap
             emu.power_cycle(2, after=0.5)
 
         threading.Thread(target=glitch, daemon=True).start()
-        code = main(["run", str(short_tour(tmp_path)), "--config", str(GIMBAL_TOML),
-                     "--backend", "dynamixel", "--port", emu.port, "--log",
-                     str(tmp_path / "run.csv")])  # fmt: skip
+        code = main(
+            [
+                "run",
+                str(short_tour(tmp_path)),
+                "--config",
+                str(GIMBAL_TOML),
+                "--backend",
+                "dynamixel",
+                "--port",
+                emu.port,
+                "--log",
+                str(tmp_path / "run.csv"),
+            ]
+        )
         err = capsys.readouterr().err
         boot = emu.servo(2).boot_time
         reads_after = [e for e in emu.events("hw_read", 2) if e.t > boot]
@@ -285,8 +309,20 @@ def test_a_power_cycle_forgets_turns_and_the_tour_past_the_range_is_refused(tmp_
             assert math.degrees(b.read().position[0]) == pytest.approx(400, abs=0.1)
         emu.power_cycle(1)
         assert emu.value(1, "Present_Position") == _AT_400 % 4096
-        code = main(["run", str(tour), "--config", str(GIMBAL_TOML), "--backend", "dynamixel",
-                     "--port", emu.port, "--log", str(tmp_path / "run.csv")])  # fmt: skip
+        code = main(
+            [
+                "run",
+                str(tour),
+                "--config",
+                str(GIMBAL_TOML),
+                "--backend",
+                "dynamixel",
+                "--port",
+                emu.port,
+                "--log",
+                str(tmp_path / "run.csv"),
+            ]
+        )
         err = capsys.readouterr().err
         goals = emu.events("goal")
     assert code != 0
@@ -320,8 +356,11 @@ def test_a_ring_turned_while_unpowered_refuses_to_move(tmp_path):
         store = TurnStore.for_config(cfg.source)
         saved = store.load()
         store.save({**saved, 1: saved[1] + round(30 / 360 * 4096)})
-        with pytest.raises(HardwareFaultError, match=r"servo 1 \(outer\): reads 40.0° but was "
-                           r"left at 430.0°.*gimbal turns --set outer=DEG"):  # fmt: skip
+        with pytest.raises(
+            HardwareFaultError,
+            match=r"servo 1 \(outer\): reads 40.0° but was "
+            r"left at 430.0°.*gimbal turns --set outer=DEG",
+        ):
             DynamixelBackend(cfg, 0.01, port=emu.port).__enter__()
         assert emu.value(1, "Torque_Enable") == 0
         # The person looks: the ring is at 400° (its reading's 40° plus one turn). Said so, the
@@ -403,8 +442,18 @@ def test_the_packet_timeout_comes_from_the_adapters_latency_timer(monkeypatch, t
 def test_a_baud_rate_the_sdk_cannot_set_is_refused_before_the_port_opens(capsys):
     """4.5 Mbps is a servo baud rate the SDK's PortHandler refuses: the config check and the
     --baud check agree, one line, nothing opened."""
-    code = main(["run", str(GIMBAL_TOML.parent / "tours" / "basic.toml"), "--backend",
-                 "dynamixel", "--port", "/dev/null", "--baud", "4500000"])  # fmt: skip
+    code = main(
+        [
+            "run",
+            str(GIMBAL_TOML.parent / "tours" / "basic.toml"),
+            "--backend",
+            "dynamixel",
+            "--port",
+            "/dev/null",
+            "--baud",
+            "4500000",
+        ]
+    )
     err = capsys.readouterr().err.strip()
     assert code == 2 and len(err.splitlines()) == 1
     assert re.search(r"--baud: expected one of .*4000000, got 4500000", err), err
@@ -418,8 +467,14 @@ def test_a_servo_that_reboots_while_limp_is_not_trusted_nor_its_turns_overwritte
     store = TurnStore.for_config(cfg.source)
     with Emulator(_outer_at_400()) as emu:
         b = DynamixelBackend(cfg, 0.01, port=emu.port)
-        with pytest.raises(HardwareFaultError, match=r"servo 1 \(outer\).*rebooted since "
-                           r"connect.*nothing was trusted"), b:  # fmt: skip
+        with (
+            pytest.raises(
+                HardwareFaultError,
+                match=r"servo 1 \(outer\).*rebooted since "
+                r"connect.*nothing was trusted",
+            ),
+            b,
+        ):
             emu.power_cycle(1)
             time.sleep(1.5)  # long enough for a jump to tick 0 to look plausible
             b.enable_torque()

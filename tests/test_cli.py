@@ -249,8 +249,12 @@ def test_cli_run_video_writes_a_gif_of_the_motion(
     env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
     done = subprocess.run(
         [*_script(), "run", str(tour), "--log", str(log), "--video", str(gif)],
-        capture_output=True, text=True, timeout=300, cwd=tmp_path, env=env,
-    )  # fmt: skip
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=tmp_path,
+        env=env,
+    )
     assert done.returncode == 0, done.stderr
     assert f"video: {gif}" in done.stdout
     with Image.open(gif) as image:
@@ -298,8 +302,12 @@ def test_cli_run_mp4_without_imageio_is_refused_before_the_run(
     env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
     done = subprocess.run(
         [*_script(), "run", str(tour), "--log", str(log), "--video", str(tmp_path / "x.mp4")],
-        capture_output=True, text=True, timeout=300, cwd=tmp_path, env=env,
-    )  # fmt: skip
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=tmp_path,
+        env=env,
+    )
     assert done.returncode == 2, done.stderr
     assert "imageio" in done.stderr and len(done.stderr.splitlines()) == 1
     assert not log.exists(), "the run went ahead before the video format was refused"

@@ -26,9 +26,23 @@ def test_compose_cli_renders_both_poses_and_prints_the_angle(tmp_path: Path) -> 
     """In a subprocess: rendering needs MUJOCO_GL chosen before mujoco is first imported."""
     env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
     done = subprocess.run(
-        [sys.executable, "-m", "controller.cli", "compose", "x 90", "y 90", "--quick", "--out",
-         str(tmp_path)], capture_output=True, text=True, timeout=120, cwd=ROOT, env=env,
-    )  # fmt: skip
+        [
+            sys.executable,
+            "-m",
+            "controller.cli",
+            "compose",
+            "x 90",
+            "y 90",
+            "--quick",
+            "--out",
+            str(tmp_path),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=ROOT,
+        env=env,
+    )
     if "rendering the model failed" in done.stderr:
         pytest.skip("no headless GL here")
     assert done.returncode == 0, done.stderr

@@ -65,8 +65,16 @@ def test_tour_runs_end_to_end_and_ends_at_the_last_waypoint(emu, tmp_path):
     def probe(t: float, total: float) -> None:  # called by the loop every 50 ticks
         watchdog.extend(emu.value(i, "Bus_Watchdog") for i in IDS)
 
-    outcome = run_tour(tour, GIMBAL_TOML, backend="dynamixel", port=emu.port, rate_hz=100,
-                       log=tmp_path / "run.csv", progress=probe, settle=0.3)  # fmt: skip
+    outcome = run_tour(
+        tour,
+        GIMBAL_TOML,
+        backend="dynamixel",
+        port=emu.port,
+        rate_hz=100,
+        log=tmp_path / "run.csv",
+        progress=probe,
+        settle=0.3,
+    )
     r = outcome.result
     assert r.status == "ok"
     # FK of what the servos report now vs the tour's last waypoint.
@@ -98,11 +106,20 @@ def test_a_normal_end_lets_the_last_goal_be_reached(tmp_path):
     tour = tmp_path / "quick.toml"
     tour.write_text('[[waypoint]]\neuler = { seq = "ZYX", deg = [40, -20, 30] }\n')
     with RecordingEmulator(servo_specs(cfg), plant=MujocoPlant(cfg)) as emu:
-        outcome = run_tour(tour, cfg, backend="dynamixel", port=emu.port, rate_hz=100,
-                           log=tmp_path / "run.csv", settle=0.0)  # fmt: skip
+        outcome = run_tour(
+            tour,
+            cfg,
+            backend="dynamixel",
+            port=emu.port,
+            rate_hz=100,
+            log=tmp_path / "run.csv",
+            settle=0.0,
+        )
         end = outcome.trajectory.segments[-1].joints_end
-        planned = [ServoJoint.from_config(i, j).ticks(a) for i, (j, a) in
-                   enumerate(zip(cfg.joints, end, strict=True))]  # fmt: skip
+        planned = [
+            ServoJoint.from_config(i, j).ticks(a)
+            for i, (j, a) in enumerate(zip(cfg.joints, end, strict=True))
+        ]
         last_goal = [emu.events("goal", i)[-1].value for i in IDS]
         present = [emu.value(i, "Present_Position") for i in IDS]
         torque = [emu.value(i, "Torque_Enable") for i in IDS]
@@ -117,8 +134,15 @@ def test_a_normal_end_lets_the_last_goal_be_reached(tmp_path):
 @pytest.mark.watchdog
 def test_on_exit_hold_keeps_torque_and_disarms_the_watchdog(emu, tmp_path):
     cfg = config_with(tmp_path, {'on_exit = "release"': 'on_exit = "hold"'})
-    outcome = run_tour(short_tour(tmp_path), cfg, backend="dynamixel", port=emu.port,
-                       rate_hz=100, log=tmp_path / "run.csv", settle=0.1)  # fmt: skip
+    outcome = run_tour(
+        short_tour(tmp_path),
+        cfg,
+        backend="dynamixel",
+        port=emu.port,
+        rate_hz=100,
+        log=tmp_path / "run.csv",
+        settle=0.1,
+    )
     assert outcome.result.status == "ok"
     assert [emu.value(i, "Torque_Enable") for i in IDS] == [1, 1, 1]
     # Disarmed: without it the servos would trip 100 ms after the host went quiet.
@@ -178,8 +202,11 @@ def test_wrong_model_number_names_servo_expected_and_found():
     servos = [ServoSpec(1), ServoSpec(2, "XM430-W350"), ServoSpec(3)]
     with RecordingEmulator(servos) as emu:
         b = DynamixelBackend(load_config(GIMBAL_TOML), 0.01, port=emu.port)
-        with pytest.raises(ConfigError, match=r"servo 2 \(middle\).*expected a XL430-W250 \(model "
-                           r"number 1060\).*got XM430-W350 \(model number 1020\)"):  # fmt: skip
+        with pytest.raises(
+            ConfigError,
+            match=r"servo 2 \(middle\).*expected a XL430-W250 \(model "
+            r"number 1060\).*got XM430-W350 \(model number 1020\)",
+        ):
             b.__enter__()
         assert not emu.events("write")  # refused before anything was written
 
@@ -203,8 +230,9 @@ def test_scan_finds_every_servo_with_model_voltage_temperature():
         emu.inject_hardware_error(4, "input voltage")
         found = scan(emu.port, [1_000_000])
     assert [(s.id, s.model, s.baudrate) for s in found] == [
-        (1, "XL430-W250", 1_000_000), (4, "XM430-W350", 1_000_000)
-    ]  # fmt: skip
+        (1, "XL430-W250", 1_000_000),
+        (4, "XM430-W350", 1_000_000),
+    ]
     assert found[0].voltage == pytest.approx(11.1) and found[1].voltage == pytest.approx(12.0)
     assert found[1].hardware_error_names == ("input voltage",)
     assert all(s.temperature is not None and s.firmware > 0 for s in found)
@@ -218,8 +246,11 @@ def test_enable_torque_sets_goal_to_present_first_then_holds(emu):
         for _ in range(10):
             b.tick()
         assert b.read().position == before
-    goal_then_torque = [e for e in emu.record if e.kind == "goal"
-                        or (e.kind == "write" and e.address == ADDR_TORQUE_ENABLE)]  # fmt: skip
+    goal_then_torque = [
+        e
+        for e in emu.record
+        if e.kind == "goal" or (e.kind == "write" and e.address == ADDR_TORQUE_ENABLE)
+    ]
     for i in IDS:
         mine = [e for e in goal_then_torque if e.id == i]
         assert mine[0].kind == "goal" and mine[0].value == mine[0].present
@@ -291,8 +322,11 @@ def test_a_goal_far_from_the_trusted_position_is_refused_and_not_sent(tmp_path):
         b.enable_torque()
         start = b.read().position
         sent = len(emu.events("goal", 1))
-        with pytest.raises(UnsafeGoalError, match=r"servo 1 \(outer\): goal -300.0° is .* "
-                           r"nothing was sent"):
+        with pytest.raises(
+            UnsafeGoalError,
+            match=r"servo 1 \(outer\): goal -300.0° is .* "
+            r"nothing was sent",
+        ):
             b.write_goal((math.radians(-300), start[1], start[2]))
         emu.settle()
         assert len(emu.events("goal", 1)) == sent
@@ -342,8 +376,15 @@ def test_tour_through_the_bus_drives_the_mujoco_gimbal(tmp_path):
     tour = short_tour(tmp_path)
     plant = MujocoPlant(cfg)
     with Emulator(servo_specs(cfg), plant=plant) as emu:
-        outcome = run_tour(tour, cfg, backend="dynamixel", port=emu.port, rate_hz=100,
-                           log=tmp_path / "run.csv", settle=0.3)  # fmt: skip
+        outcome = run_tour(
+            tour,
+            cfg,
+            backend="dynamixel",
+            port=emu.port,
+            rate_hz=100,
+            log=tmp_path / "run.csv",
+            settle=0.3,
+        )
         q = _fk_of_servos(emu, cfg.gimbal(), GIMBAL_TOML)
     assert outcome.result.status == "ok"
     # The factory P-only loop stops inside the gearbox friction dead band (a few ticks per
@@ -419,8 +460,15 @@ def test_supply_voltage_is_read_at_connect_and_sets_the_goal_lead(tmp_path):
         with DynamixelBackend(cfg, 0.01, port=emu.port) as backend:
             assert backend.supply_voltages == pytest.approx(volts, abs=0.05)
             lead = lead_for(cfg, "dynamixel", backend.supply_voltages)
-        outcome = run_tour(short_tour(tmp_path), cfg, backend="dynamixel", port=emu.port,
-                           rate_hz=100, log=tmp_path / "run.csv", settle=0.1)  # fmt: skip
+        outcome = run_tour(
+            short_tour(tmp_path),
+            cfg,
+            backend="dynamixel",
+            port=emu.port,
+            rate_hz=100,
+            log=tmp_path / "run.csv",
+            settle=0.1,
+        )
     rated = lead_for(cfg, "dynamixel")
     assert lead == pytest.approx([servo_lag("XL430-W250", v) for v in volts])
     assert lead[2] > rated[2] > lead[1]  # 9.6 V: slower than rated, so a longer lag; 12 V shorter

@@ -36,9 +36,12 @@ def test_doctor_lists_the_servos_on_the_port(capsys):
 
 @pytest.mark.parametrize(
     ("ms", "says"),
-    [(1, "latency timer 1 ms"), (16, "WARNING latency timer 16 ms caps the loop near 31 Hz"),
-     (40, "WARNING latency timer 40 ms: replies will come late, after the SDK's usual 16 ms")],
-)  # fmt: skip
+    [
+        (1, "latency timer 1 ms"),
+        (16, "WARNING latency timer 16 ms caps the loop near 31 Hz"),
+        (40, "WARNING latency timer 40 ms: replies will come late, after the SDK's usual 16 ms"),
+    ],
+)
 def test_doctor_judges_the_latency_timer(monkeypatch, tmp_path, capsys, ms, says):
     """Above 16 ms replies come later than the SDK assumes (the bus sizes its timeout from
     the timer), not only slower: the doctor says which."""
@@ -93,17 +96,31 @@ def _gimbal(*args: str) -> list[str]:
 def test_emulate_physics_and_run_in_subprocesses_sigterm_stops_deliberately(tmp_path):
     """The whole hardware path: `gimbal emulate --physics` + `gimbal run --backend dynamixel`,
     and SIGTERM mid-run ends like Ctrl-C: log completed as "stopped", exit 130, torque off."""
-    emulate = subprocess.Popen(_gimbal("emulate", "--physics"), cwd=ROOT, stdout=subprocess.PIPE,
-                               text=True)  # fmt: skip
+    emulate = subprocess.Popen(
+        _gimbal("emulate", "--physics"), cwd=ROOT, stdout=subprocess.PIPE, text=True
+    )
     try:
         port = emulate.stdout.readline().strip()  # type: ignore[union-attr]
         assert port.startswith("/dev/"), port
         log = tmp_path / "run.csv"
         run = subprocess.Popen(
-            _gimbal("run", str(short_tour(tmp_path)), "--config", str(GIMBAL_TOML), "--backend",
-                    "dynamixel", "--port", port, "--log", str(log)),
-            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        )  # fmt: skip
+            _gimbal(
+                "run",
+                str(short_tour(tmp_path)),
+                "--config",
+                str(GIMBAL_TOML),
+                "--backend",
+                "dynamixel",
+                "--port",
+                port,
+                "--log",
+                str(log),
+            ),
+            cwd=ROOT,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
         deadline = time.monotonic() + 30
         while time.monotonic() < deadline and (not log.exists() or len(log.read_text()) < 2000):
             time.sleep(0.05)

@@ -30,8 +30,22 @@ def _run(
     emu: RecordingEmulator, tmp: Path, capsys: pytest.CaptureFixture[str]
 ) -> tuple[int, str, Path]:
     log = tmp / "run.csv"
-    code = main(["run", str(short_tour(tmp)), "--config", str(GIMBAL_TOML), "--backend",
-                 "dynamixel", "--port", emu.port, "--rate", "100", "--log", str(log)])  # fmt: skip
+    code = main(
+        [
+            "run",
+            str(short_tour(tmp)),
+            "--config",
+            str(GIMBAL_TOML),
+            "--backend",
+            "dynamixel",
+            "--port",
+            emu.port,
+            "--rate",
+            "100",
+            "--log",
+            str(log),
+        ]
+    )
     return code, capsys.readouterr().err, log
 
 
@@ -154,8 +168,15 @@ def test_a_stalled_host_is_caught_by_the_watchdog_check(emu, tmp_path):
 
     log = tmp_path / "run.csv"
     with pytest.raises(CommunicationError, match=r"servo 1 \(outer\): the Bus Watchdog tripped"):
-        run_tour(short_tour(tmp_path), GIMBAL_TOML, backend="dynamixel", port=emu.port,
-                 rate_hz=100, log=log, progress=stall)  # fmt: skip
+        run_tour(
+            short_tour(tmp_path),
+            GIMBAL_TOML,
+            backend="dynamixel",
+            port=emu.port,
+            rate_hz=100,
+            log=log,
+            progress=stall,
+        )
     assert stalled
     # The goal written just before the stall may land while it begins; none comes after it.
     _check_stop(emu, log, stalled[0] + 0.05)
@@ -171,8 +192,15 @@ def test_a_slow_loop_does_not_trip_the_watchdog(emu, tmp_path):
 
     assert DynamixelBackend(load_config(GIMBAL_TOML), 0.2, port=emu.port).watchdog_units == 25
     assert DynamixelBackend(load_config(GIMBAL_TOML), 0.01, port=emu.port).watchdog_units == 5
-    outcome = run_tour(short_tour(tmp_path), GIMBAL_TOML, backend="dynamixel", port=emu.port,
-                       rate_hz=5, log=tmp_path / "run.csv", settle=0.0)  # fmt: skip
+    outcome = run_tour(
+        short_tour(tmp_path),
+        GIMBAL_TOML,
+        backend="dynamixel",
+        port=emu.port,
+        rate_hz=5,
+        log=tmp_path / "run.csv",
+        settle=0.0,
+    )
     assert outcome.result.status == "ok"
     assert [emu.value(i, "Bus_Watchdog") for i in IDS] == [0, 0, 0]  # disarmed, never tripped
     assert outcome.result.final_err_deg < 1.0  # the servos followed to the end

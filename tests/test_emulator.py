@@ -534,13 +534,15 @@ def test_wire_timing_models_the_half_duplex_line(clock):
     emu = Emulator(clock=clock, baudrate=baud, wire_timing=True)  # not entered: no thread, no pty
     goals = b"".join(bytes((i,)) + (2048).to_bytes(4, "little") for i in IDS)
     sync_write = instruction_packet(
-        BROADCAST_ID, Instruction.SYNC_WRITE, ADDR_GOAL_POSITION.to_bytes(2, "little")
-        + (4).to_bytes(2, "little") + goals,
-    )  # fmt: skip
+        BROADCAST_ID,
+        Instruction.SYNC_WRITE,
+        ADDR_GOAL_POSITION.to_bytes(2, "little") + (4).to_bytes(2, "little") + goals,
+    )
     sync_read = instruction_packet(
-        BROADCAST_ID, Instruction.FAST_SYNC_READ, ADDR_PRESENT_POSITION.to_bytes(2, "little")
-        + (4).to_bytes(2, "little") + bytes(IDS),
-    )  # fmt: skip
+        BROADCAST_ID,
+        Instruction.FAST_SYNC_READ,
+        ADDR_PRESENT_POSITION.to_bytes(2, "little") + (4).to_bytes(2, "little") + bytes(IDS),
+    )
     delay = 250 * 2e-6  # the factory Return Delay Time: 250 units of 2 µs
     wall = 1000.0
     emu._on_bytes(sync_write + sync_read, wall)
@@ -644,8 +646,14 @@ def test_python_m_sim_emulator_does_not_import_the_gimbal_command_line():
         "'controller.commands'))))\n"
     )
     root = Path(__file__).resolve().parent.parent
-    done = subprocess.run([sys.executable, "-c", code], cwd=root, capture_output=True,
-                          text=True, timeout=60, check=True)  # fmt: skip
+    done = subprocess.run(
+        [sys.executable, "-c", code],
+        cwd=root,
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=True,
+    )
     assert "--late-replies" in done.stdout
     assert done.stdout.splitlines()[-1] == "[]"
 

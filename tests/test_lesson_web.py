@@ -50,7 +50,7 @@ def test_replay_shows_the_measured_joints_in_the_web_view(tmp_path, monkeypatch)
     from sim.web_view import WebView
 
     tour = tmp_path / "t.toml"
-    tour.write_text('[[waypoint]]\naxis_angle = { axis = [0, 0, 1], deg = 20 }\nhold = 0.2\n')
+    tour.write_text("[[waypoint]]\naxis_angle = { axis = [0, 0, 1], deg = 20 }\nhold = 0.2\n")
     log = run_tour(tour, log=tmp_path / "t.csv").log
     mirrored: list[np.ndarray] = []
     original = WebView.mirror
@@ -88,9 +88,13 @@ def test_a_hardware_run_is_mirrored_from_its_measured_joints(tmp_path, monkeypat
     monkeypatch.setattr(WebView, "mirror", record)
     with Emulator() as emu:
         outcome = run_tour(
-            short_tour(tmp_path), backend="dynamixel", port=emu.port, log=tmp_path / "hw.csv",
-            settle=0.1, web={"realtime": False},
-        )  # fmt: skip
+            short_tour(tmp_path),
+            backend="dynamixel",
+            port=emu.port,
+            log=tmp_path / "hw.csv",
+            settle=0.1,
+            web={"realtime": False},
+        )
     log = read_run_log(outcome.log)
     measured = np.radians(np.stack([log[f"meas_{j}"] for j in range(3)], axis=1))
     assert len(mirrored) == len(measured)

@@ -45,10 +45,20 @@ def results(tmp_path_factory: pytest.TempPathFactory) -> dict[str, LessonResult]
 
 def test_lessons_follow_the_lecture_order() -> None:
     assert list(LESSONS) == [
-        "algebra", "euler-parameters", "complex-plane", "half-angle", "rotate-vector",
-        "composition", "tangent-space", "double-cover", "exp-log", "deltas", "euler-angles",
-        "slerp", "gimbal-lock",
-    ]  # fmt: skip
+        "algebra",
+        "euler-parameters",
+        "complex-plane",
+        "half-angle",
+        "rotate-vector",
+        "composition",
+        "tangent-space",
+        "double-cover",
+        "exp-log",
+        "deltas",
+        "euler-angles",
+        "slerp",
+        "gimbal-lock",
+    ]
 
 
 @pytest.mark.parametrize("name", list(LESSONS))

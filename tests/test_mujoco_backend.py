@@ -192,8 +192,12 @@ def test_render_one_frame_offscreen() -> None:
         env = {**os.environ, "PYTHONPATH": str(ROOT)}
         r = subprocess.run(
             [sys.executable, "-c", _RENDER, gl],
-            capture_output=True, text=True, timeout=60, cwd=ROOT, env=env,
-        )  # fmt: skip
+            capture_output=True,
+            text=True,
+            timeout=60,
+            cwd=ROOT,
+            env=env,
+        )
         if r.returncode == 0:
             for line in r.stdout.split("\n"):
                 if line:

@@ -127,8 +127,12 @@ def shipped(request):
 
 def test_shipped_tours_exist() -> None:
     assert {p.stem for p in TOUR_FILES} >= {
-        "antipodal", "basic", "belt_trick", "composition", "gimbal_lock",
-    }  # fmt: skip
+        "antipodal",
+        "basic",
+        "belt_trick",
+        "composition",
+        "gimbal_lock",
+    }
 
 
 def test_moves_lie_on_the_geodesic_with_a_constant_axis(shipped) -> None:
@@ -341,16 +345,20 @@ def test_minus_q_of_the_previous_waypoint_gives_no_motion() -> None:
 
 @pytest.mark.parametrize("axis", [[0, 0, 1], [1, 0, 0]])
 def test_shortest_false_turns_270_degrees_about_the_written_axis(axis: list[int]) -> None:
-    text = waypoint(f"relative = true\naxis_angle = {{ axis = {axis}, deg = 270 }}",
-                    "shortest = false")  # fmt: skip
+    text = waypoint(
+        f"relative = true\naxis_angle = {{ axis = {axis}, deg = 270 }}", "shortest = false"
+    )
     traj = plan_text(text)
     _, s = dense(traj)
     assert turned_angle(s.q) == pytest.approx(1.5 * math.pi, abs=1e-6)
     # About the written axis all the way (right-hand rule), never back.
     w = fd_omega(s.q)
     moving = np.linalg.norm(w, axis=1) > 1e-6
-    np.testing.assert_allclose(w[moving] / np.linalg.norm(w[moving], axis=1)[:, None],
-                               np.tile(axis, (moving.sum(), 1)), atol=1e-6)  # fmt: skip
+    np.testing.assert_allclose(
+        w[moving] / np.linalg.norm(w[moving], axis=1)[:, None],
+        np.tile(axis, (moving.sum(), 1)),
+        atol=1e-6,
+    )
     # The same target with shortest = true: 90° the other way.
     traj = plan_text(text.replace("shortest = false", ""))
     _, s = dense(traj)
@@ -485,8 +493,13 @@ def test_duration_on_a_no_motion_waypoint_waits() -> None:
 
 
 def test_a_target_outside_the_middle_joints_range_is_unreachable() -> None:
-    g = Gimbal(limits=[(-3 * math.pi, 3 * math.pi), (-math.radians(30), math.radians(30)),
-                       (-3 * math.pi, 3 * math.pi)])  # fmt: skip
+    g = Gimbal(
+        limits=[
+            (-3 * math.pi, 3 * math.pi),
+            (-math.radians(30), math.radians(30)),
+            (-3 * math.pi, 3 * math.pi),
+        ]
+    )
     text = waypoint('name = "steep"\neuler = { seq = "ZYX", deg = [0, 60, 0] }')
     with pytest.raises(UnreachableError, match=r"u\.toml: waypoint 1 \(steep\)") as info:
         plan_text(text, source="u.toml", gimbal=g)
@@ -527,16 +540,18 @@ def test_crossing_gimbal_lock_along_the_middle_axis_is_fine() -> None:
 
 def test_a_long_pitch_is_refused_by_the_middle_joints_range() -> None:
     # 270° about y from home: the middle joint (range ±120°) cannot follow past 120°.
-    text = waypoint("relative = true\naxis_angle = { axis = [0, 1, 0], deg = 270 }",
-                    "shortest = false")  # fmt: skip
+    text = waypoint(
+        "relative = true\naxis_angle = { axis = [0, 1, 0], deg = 270 }", "shortest = false"
+    )
     with pytest.raises(UnreachableError, match="past its range"):
         plan_text(text)
 
 
 def test_a_long_pitch_error_names_the_middle_joint() -> None:
     # Regression (fixed in 433e25e): blamed joint 1 (outer), "at 0.0°" of its ±540°.
-    text = waypoint("relative = true\naxis_angle = { axis = [0, 1, 0], deg = 270 }",
-                    "shortest = false")  # fmt: skip
+    text = waypoint(
+        "relative = true\naxis_angle = { axis = [0, 1, 0], deg = 270 }", "shortest = false"
+    )
     with pytest.raises(UnreachableError, match=r"joint 2 \(middle\)"):
         plan_text(text)
 
@@ -664,8 +679,10 @@ def test_smooth_mode_passes_through_waypoints_without_stopping() -> None:
     traj = plan(tour, LIMITS, GIMBAL)
     # The hold after waypoint 3 splits the tour into two runs.
     assert [(s.kind, s.waypoints) for s in traj.segments] == [
-        ("move", (1, 2, 3)), ("hold", (3,)), ("move", (4, 5)),
-    ]  # fmt: skip
+        ("move", (1, 2, 3)),
+        ("hold", (3,)),
+        ("move", (4, 5)),
+    ]
     first = traj.segments[0]
     knots = np.asarray(first.path.knots)
     assert len(knots) == 4  # start + waypoints 1..3

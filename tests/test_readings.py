@@ -95,8 +95,15 @@ def test_dynamixel_reads_velocity_and_effort_in_one_sync_read(tmp_path):
     packets = {}
     for name, config in (("position", load_config()), ("all", cfg)):
         with EmulatorProcess(["--physics"]) as emu:
-            run_tour(tour, config, backend="dynamixel", port=emu.port, rate_hz=100,
-                     log=tmp_path / f"{name}.csv", settle=0.3)  # fmt: skip
+            run_tour(
+                tour,
+                config,
+                backend="dynamixel",
+                port=emu.port,
+                rate_hz=100,
+                log=tmp_path / f"{name}.csv",
+                settle=0.3,
+            )
             sent = emu.command("state")["stats"]["packets"]
             packets[name] = sent / len(_log(tmp_path / f"{name}.csv")["t"])
     # Velocity and effort come in the same Sync Read as position: no more packets a tick

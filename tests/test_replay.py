@@ -43,9 +43,23 @@ def test_replay_cli_writes_a_gif(run_log: Path, tmp_path: Path) -> None:
     gif = tmp_path / "replay.gif"
     env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
     done = subprocess.run(
-        [sys.executable, "-m", "controller.cli", "replay", str(run_log), "--video", str(gif),
-         "--fps", "10"], capture_output=True, text=True, timeout=120, cwd=ROOT, env=env,
-    )  # fmt: skip
+        [
+            sys.executable,
+            "-m",
+            "controller.cli",
+            "replay",
+            str(run_log),
+            "--video",
+            str(gif),
+            "--fps",
+            "10",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=ROOT,
+        env=env,
+    )
     if "rendering the model failed" in done.stderr:
         pytest.skip("no headless GL here")
     assert done.returncode == 0, done.stderr

@@ -125,8 +125,10 @@ def test_setup_renumbers_three_factory_servos_one_at_a_time(monkeypatch, capsys)
             assert bench.value(key, "Return_Delay_Time") == 0
         bench.plug(1, 2, 3)  # daisy-chained: the backend's bus
         assert [(s.id, s.model) for s in scan(bench.port, [1_000_000])] == [
-            (1, "XL430-W250"), (2, "XL430-W250"), (3, "XL430-W250"),
-        ]  # fmt: skip
+            (1, "XL430-W250"),
+            (2, "XL430-W250"),
+            (3, "XL430-W250"),
+        ]
     out = capsys.readouterr().out
     assert sum("connected" in p for p in prompts) == 3
     assert "Write id 2, 1000000 bps, Return Delay Time 0" in "".join(prompts)
@@ -292,8 +294,9 @@ def _physics_check(config: Path, joints: tuple[int, ...] = (0, 1, 2)) -> list:
     with Emulator(servo_specs(CFG), plant=plant) as emu:
         cfg = load_config(config)
         with DynamixelBackend(cfg, period=0.01, port=emu.port) as backend:
-            return check_conventions(backend, cfg, observer=SimEye(emu, plant), speed_deg_s=40,
-                                     joints=joints)  # fmt: skip
+            return check_conventions(
+                backend, cfg, observer=SimEye(emu, plant), speed_deg_s=40, joints=joints
+            )
 
 
 def test_check_passes_when_sim_and_config_agree():

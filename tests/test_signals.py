@@ -43,9 +43,21 @@ def test_sigterm_at_a_random_moment_ends_with_torque_per_on_exit(seed, second, t
     impatient person): it must not cut the stop short."""
     rng = random.Random(seed)
     with EmulatorProcess(["--adapter-latency", "6"]) as emu:
-        proc = _gimbal(["run", str(short_tour(tmp_path)), "--config", str(GIMBAL_TOML),
-                        "--backend", "dynamixel", "--port", emu.port,
-                        "--log", str(tmp_path / "run.csv")], tmp_path)  # fmt: skip
+        proc = _gimbal(
+            [
+                "run",
+                str(short_tour(tmp_path)),
+                "--config",
+                str(GIMBAL_TOML),
+                "--backend",
+                "dynamixel",
+                "--port",
+                emu.port,
+                "--log",
+                str(tmp_path / "run.csv"),
+            ],
+            tmp_path,
+        )
         try:
             # Wait for the run to be under way (torque on), then a random moment in its 2.7 s.
             deadline = time.monotonic() + WAIT_S

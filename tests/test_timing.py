@@ -228,8 +228,16 @@ def test_time_law_raises_limit_error_for_unbounded_joint_rates() -> None:
     theta = np.zeros((n, 3))
     dtheta = np.tile([0.0, 1.0, 0.0], (n, 1))
     dtheta[n // 2] = [np.inf, 0.0, np.inf]
-    grid = PathGrid(u, np.tile([1.0, 0, 0, 0], (n, 1)), w, np.zeros((n, 3)), theta, dtheta,
-                    np.zeros((n, 3)), np.abs(np.cos(theta[:, 1])))  # fmt: skip
+    grid = PathGrid(
+        u,
+        np.tile([1.0, 0, 0, 0], (n, 1)),
+        w,
+        np.zeros((n, 3)),
+        theta,
+        dtheta,
+        np.zeros((n, 3)),
+        np.abs(np.cos(theta[:, 1])),
+    )
     with pytest.raises(LimitError, match="gimbal lock"):
         time_law(grid, payload_only(1.0, 1.0))
 

@@ -278,8 +278,12 @@ def test_tracking_payload_sensor_is_fk_of_the_joints(run: Run) -> None:
     assert gap.max() <= FK_QUANTISATION_DEG, f"{run.name}: FK vs sensor up to {gap.max():.3f}°"
     # And it is not identically zero: the sensor is a separate measurement, not a copy of FK.
     assert gap.max() > 1e-4
-    np.testing.assert_allclose(run.log["fk_err_deg"], np.degrees(
-        quat.angle(run.quats("plan"), run.quats("fk"))), rtol=0, atol=1e-5)  # fmt: skip
+    np.testing.assert_allclose(
+        run.log["fk_err_deg"],
+        np.degrees(quat.angle(run.quats("plan"), run.quats("fk"))),
+        rtol=0,
+        atol=1e-5,
+    )
 
 
 # --------------------------------------------------------------------------------------------

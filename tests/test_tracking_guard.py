@@ -76,9 +76,13 @@ def run(
         with RunLog(log, {}) as run_log:
             try:
                 result = execute(
-                    trajectory, backend, cfg.gimbal(), run_log, lead_for(cfg),
+                    trajectory,
+                    backend,
+                    cfg.gimbal(),
+                    run_log,
+                    lead_for(cfg),
                     tracking=TrackingGuard.from_config(cfg),
-                )  # fmt: skip
+                )
             except TrackingError as error:
                 return None, error, run_log
     return result, None, run_log
@@ -145,14 +149,17 @@ def test_key_defaults_to_10_degrees(tmp_path: Path) -> None:
     assert TrackingGuard().limit == pytest.approx(math.radians(10))
 
 
-@pytest.mark.parametrize(("value", "got"), [
-    ("0", r"0 \(an integer\)"),
-    ("-1.5", r"-1\.5 \(a float\)"),
-    ("nan", "nan"),
-    ("inf", "inf"),
-    ('"10"', r'"10" \(a string\)'),
-    ("true", r"true \(a boolean\)"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    ("value", "got"),
+    [
+        ("0", r"0 \(an integer\)"),
+        ("-1.5", r"-1\.5 \(a float\)"),
+        ("nan", "nan"),
+        ("inf", "inf"),
+        ('"10"', r'"10" \(a string\)'),
+        ("true", r"true \(a boolean\)"),
+    ],
+)
 def test_bad_limits_are_one_line_config_errors(tmp_path: Path, value: str, got: str) -> None:
     path = config_with(tmp_path, f"max_tracking_error_deg = {value}")
     expected = (
@@ -166,11 +173,14 @@ def test_bad_limits_are_one_line_config_errors(tmp_path: Path, value: str, got: 
 
 def test_unknown_control_key_lists_the_limit(tmp_path: Path) -> None:
     path = config_with(tmp_path, "max_tracking_error = 10")
-    with pytest.raises(ConfigError, match=(
-        r"\[control\]: unknown key 'max_tracking_error' \(did you mean "
-        r"'max_tracking_error_deg'\?\); expected one of: rate_hz, on_exit, read, "
-        r"max_tracking_error_deg$"
-    )):  # fmt: skip
+    with pytest.raises(
+        ConfigError,
+        match=(
+            r"\[control\]: unknown key 'max_tracking_error' \(did you mean "
+            r"'max_tracking_error_deg'\?\); expected one of: rate_hz, on_exit, read, "
+            r"max_tracking_error_deg$"
+        ),
+    ):
         load_config(path)
 
 
@@ -318,9 +328,11 @@ def test_a_reading_that_is_not_a_number_trips_the_guard(tmp_path: Path) -> None:
     backend = NanOnce(at=30)
     with backend:
         trajectory = plan(
-            load_tour(ROOT / "config" / "tours" / "basic.toml"), cfg.motion_limits(),
-            cfg.gimbal(), start_joints=backend.read().position,
-        )  # fmt: skip
+            load_tour(ROOT / "config" / "tours" / "basic.toml"),
+            cfg.motion_limits(),
+            cfg.gimbal(),
+            start_joints=backend.read().position,
+        )
         backend.reads = 0
         with pytest.raises(TrackingError, match=r"^tracking: joint inner \(servo 3\) at nan°"):
             execute(trajectory, backend, cfg.gimbal(), tracking=TrackingGuard.from_config(cfg))
@@ -374,8 +386,22 @@ def test_ring_turned_by_hand_stops_a_dynamixel_run(
             target=_when_rows, args=(log, 200, lambda: setattr(plant, "push", 1.2)), daemon=True
         )
         pusher.start()
-        code = main(["run", str(tour), "--config", str(GIMBAL_TOML), "--backend", "dynamixel",
-                     "--port", emu.port, "--rate", "100", "--log", str(log)])  # fmt: skip
+        code = main(
+            [
+                "run",
+                str(tour),
+                "--config",
+                str(GIMBAL_TOML),
+                "--backend",
+                "dynamixel",
+                "--port",
+                emu.port,
+                "--rate",
+                "100",
+                "--log",
+                str(log),
+            ]
+        )
         pusher.join(timeout=5.0)
     errors = [x for x in capsys.readouterr().err.splitlines() if x.startswith("gimbal run: error")]
     assert plant.push

@@ -191,8 +191,9 @@ def test_sync_read_is_answered_by_each_servo_in_request_order(bus):
 def test_fast_sync_read_is_one_packet_for_all_servos(bus):
     packet = sync_read(Instruction.FAST_SYNC_READ, ADDR_PRESENT_POSITION, 4, (1, 2, 3))
     (reply,) = bus.handle(packet, now=0.0)
-    assert reply.data == fast_read_status([(1, 0, le(2048, 4)), (2, 0, le(1000, 4)),
-                                           (3, 0, le(3000, 4))])  # fmt: skip
+    assert reply.data == fast_read_status(
+        [(1, 0, le(2048, 4)), (2, 0, le(1000, 4)), (3, 0, le(3000, 4))]
+    )
     assert reply.servo == 1  # the first block's servo starts the packet
     assert reply.blocks == ((1, 8), (2, 16), (3, 24))  # ERR ID DATA(4) CRC(2) each
 

@@ -333,8 +333,11 @@ def test_web_view_end_to_end_in_headless_chromium(tmp_path: Path) -> None:
     port = _free_port()
     run = subprocess.Popen(
         [sys.executable, "-c", RUNNER, str(tour), str(tmp_path / "e2e.csv"), str(port)],
-        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-    )  # fmt: skip
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
     try:
         deadline = time.monotonic() + 20
         while not connects("127.0.0.1", port):
@@ -342,10 +345,19 @@ def test_web_view_end_to_end_in_headless_chromium(tmp_path: Path) -> None:
             assert time.monotonic() < deadline, "the web view did not start within 20 s"
             time.sleep(0.1)
         page = subprocess.run(
-            ["node", str(WEB / "classroom_view.mjs"), f"http://127.0.0.1:{port}/",
-             str(tmp_path), "5", "2"],
-            capture_output=True, text=True, timeout=60, env={**os.environ, "CHROMIUM": chromium},
-        )  # fmt: skip
+            [
+                "node",
+                str(WEB / "classroom_view.mjs"),
+                f"http://127.0.0.1:{port}/",
+                str(tmp_path),
+                "5",
+                "2",
+            ],
+            capture_output=True,
+            text=True,
+            timeout=60,
+            env={**os.environ, "CHROMIUM": chromium},
+        )
         assert page.returncode == 0, page.stderr
         report = json.loads(page.stdout.strip().splitlines()[-1])
         assert run.poll() is None, "the run ended before the second screenshot"

@@ -179,8 +179,14 @@ def main(quick: bool = False, out: TextIO | None = None) -> dict[str, Any]:
             with emulator(baud) as port, tempfile.TemporaryDirectory() as state:
                 turns = TurnStore(Path(state) / "turns.json")
                 # Set Return Delay Time 0 (EEPROM) and the modes once, through the backend.
-                with DynamixelBackend(load_config(), 0.01, port=port, baudrate=baud,
-                                      return_delay_zero=True, turns=turns):  # fmt: skip
+                with DynamixelBackend(
+                    load_config(),
+                    0.01,
+                    port=port,
+                    baudrate=baud,
+                    return_delay_zero=True,
+                    turns=turns,
+                ):
                     pass
                 bares, fulls = [], []
                 for k in range(repeats):

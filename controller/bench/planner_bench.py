@@ -33,9 +33,12 @@ def random_tour(n: int = 20, seed: int = 7) -> Tour:
         q = quat.from_euler(angles, "ZYX")
         waypoints.append(Waypoint(index=i + 1, q=tuple(q.tolist()), hold=0.2))  # type: ignore[arg-type]
     return Tour(
-        name="random", description=None, source="<bench>", start=(1.0, 0.0, 0.0, 0.0),
+        name="random",
+        description=None,
+        source="<bench>",
+        start=(1.0, 0.0, 0.0, 0.0),
         waypoints=tuple(waypoints),
-    )  # fmt: skip
+    )
 
 
 def _scipy_baseline(tour: Tour, joint_speed: float) -> Any:
@@ -88,8 +91,11 @@ def main(quick: bool = False, out: TextIO | None = None) -> dict[str, Any]:
             number=200 if quick else 2000,
             repeat=repeat,
         )
-    print(f"Planning a {len(tour.waypoints)}-waypoint tour ({traj.duration:.1f} s of motion, "
-          f"{len(traj.segments)} segments):", file=out)  # fmt: skip
+    print(
+        f"Planning a {len(tour.waypoints)}-waypoint tour ({traj.duration:.1f} s of motion, "
+        f"{len(traj.segments)} segments):",
+        file=out,
+    )
     for name, sec in plans.items():
         print(f"  {name:16s} {format_time(sec)}", file=out)
     print("One control tick (orientation + joint angles at t):", file=out)

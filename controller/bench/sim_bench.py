@@ -53,12 +53,21 @@ def main(quick: bool = False, out: TextIO | None = None) -> dict[str, Any]:
         bares.append(time.perf_counter() - start)
     # Best of the repeats (as timeit): noise on a shared machine only ever adds time.
     wall, bare = min(walls), min(bares)
-    print(f"A {simulated:.1f} s tour ({len(tour.waypoints)} waypoints) at 100 Hz control, "
-          f"{1 / gm.model.opt.timestep:.0f} Hz physics, with planning, IK, loop and log "
-          f"(best of {repeats}, median in brackets):", file=out)  # fmt: skip
-    print(f"  whole run      {wall:6.2f} s wall = {simulated / wall:6.1f}x real time "
-          f"({simulated / statistics.median(walls):.1f}x)", file=out)  # fmt: skip
-    print(f"  bare physics   {bare:6.2f} s wall = {simulated / bare:6.1f}x real time "
-          f"({simulated / statistics.median(bares):.1f}x; the ceiling, the run reaches "
-          f"{bare / wall:.0%} of it)", file=out)  # fmt: skip
+    print(
+        f"A {simulated:.1f} s tour ({len(tour.waypoints)} waypoints) at 100 Hz control, "
+        f"{1 / gm.model.opt.timestep:.0f} Hz physics, with planning, IK, loop and log "
+        f"(best of {repeats}, median in brackets):",
+        file=out,
+    )
+    print(
+        f"  whole run      {wall:6.2f} s wall = {simulated / wall:6.1f}x real time "
+        f"({simulated / statistics.median(walls):.1f}x)",
+        file=out,
+    )
+    print(
+        f"  bare physics   {bare:6.2f} s wall = {simulated / bare:6.1f}x real time "
+        f"({simulated / statistics.median(bares):.1f}x; the ceiling, the run reaches "
+        f"{bare / wall:.0%} of it)",
+        file=out,
+    )
     return {"realtime": simulated / wall, "bare": simulated / bare}

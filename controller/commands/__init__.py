@@ -13,9 +13,19 @@ from typing import TextIO
 
 #: Modules under controller.commands, in the order ``gimbal --help`` lists them.
 COMMANDS = (
-    "run", "emulate", "doctor", "setup", "calibrate", "check", "reboot", "turns", "lesson",
-    "compose", "replay", "bench",
-)  # fmt: skip
+    "run",
+    "emulate",
+    "doctor",
+    "setup",
+    "calibrate",
+    "check",
+    "reboot",
+    "turns",
+    "lesson",
+    "compose",
+    "replay",
+    "bench",
+)
 
 
 def progress_bar(stream: TextIO | None = None) -> Callable[[float, float], None] | None:
@@ -85,19 +95,28 @@ def notice(text: str) -> None:
 def add_web_arguments(parser: argparse.ArgumentParser) -> None:
     """``--web [PORT]``, ``--web-host``, ``--spectators``: the classroom view of a command."""
     parser.add_argument(
-        "--web", nargs="?", type=int, const=0, default=None, metavar="PORT",
+        "--web",
+        nargs="?",
+        type=int,
+        const=0,
+        default=None,
+        metavar="PORT",
         help="show the gimbal live in a browser at the printed URL (a free port if PORT is "
         "omitted); the run goes at real time",
-    )  # fmt: skip
+    )
     parser.add_argument(
-        "--web-host", default=None, metavar="ADDRESS",
+        "--web-host",
+        default=None,
+        metavar="ADDRESS",
         help="listen on ADDRESS (this machine's classroom-network address, or 0.0.0.0 for all) "
         "instead of 127.0.0.1: anyone who can reach it can watch",
-    )  # fmt: skip
+    )
     parser.add_argument(
-        "--spectators", type=int, default=None,
+        "--spectators",
+        type=int,
+        default=None,
         help="browsers that may watch besides the controlling one, 0 to 32 (default 30) [--web]",
-    )  # fmt: skip
+    )
 
 
 def web_options(args: argparse.Namespace) -> dict[str, object] | None:

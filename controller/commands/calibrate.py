@@ -31,9 +31,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_bus_arguments(cal)
     cal.add_argument("--config", default=str(DEFAULT_CONFIG), help="gimbal config to update")
     cal.add_argument(
-        "--joint", action="append", default=None,
+        "--joint",
+        action="append",
+        default=None,
         help="calibrate only this joint (outer, middle, inner; repeatable; default all)",
-    )  # fmt: skip
+    )
     cal.add_argument("--dry-run", action="store_true", help="show the change, do not write it")
     cal.add_argument("--yes", action="store_true", help="write the change without asking")
     cal.set_defaults(handler=handle)

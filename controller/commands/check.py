@@ -40,9 +40,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     check.add_argument("--angle", type=float, default=10.0, help="test move [deg], 2 to 30")
     check.add_argument("--speed", type=float, default=20.0, help="peak joint speed [°/s]")
     check.add_argument(
-        "--yes", action="store_true",
+        "--yes",
+        action="store_true",
         help="ask nothing: judge from the servos' readings alone (cannot see a wrong sign)",
-    )  # fmt: skip
+    )
     check.set_defaults(handler=handle)
 
 
@@ -120,6 +121,8 @@ def handle(args: argparse.Namespace) -> int:
     if bad:
         print(f"{bad} joint(s) not ok; fix the config ({cfg.source}) and run `gimbal check` again")
         return 1
-    print("all joints ok: sim and gimbal agree on axes and directions; next: `gimbal run TOUR "
-          "--backend dynamixel`")  # fmt: skip
+    print(
+        "all joints ok: sim and gimbal agree on axes and directions; next: `gimbal run TOUR "
+        "--backend dynamixel`"
+    )
     return 0

@@ -25,13 +25,20 @@ def register(sub: argparse._SubParsersAction) -> None:
         "their ZYX Euler angles and rotation vectors, the angle between them (library and "
         "measured), and renders both final poses side by side.",
     )
-    p.add_argument("turns", nargs="+", metavar="TURN",
-                   help='elementary turn "[-]<axis> <degrees>", e.g. "x 90", "-z 45"')  # fmt: skip
+    p.add_argument(
+        "turns",
+        nargs="+",
+        metavar="TURN",
+        help='elementary turn "[-]<axis> <degrees>", e.g. "x 90", "-z 45"',
+    )
     p.add_argument("--frame", default="world", help="world (fixed axes, default) or body")
     p.add_argument("--backend", default="sim", choices=sorted(BACKENDS), help="what to drive")
     p.add_argument("--config", default=str(DEFAULT_CONFIG), help="gimbal config (TOML)")
-    p.add_argument("--out", default=str(Path("runs") / "compose"), help="directory for the "
-                   "picture and run log (default runs/compose)")  # fmt: skip
+    p.add_argument(
+        "--out",
+        default=str(Path("runs") / "compose"),
+        help="directory for the picture and run log (default runs/compose)",
+    )
     p.add_argument("--quick", action="store_true", help="short holds (for tests and CI)")
     add_bus_arguments(p, with_backend=True)
     add_web_arguments(p)

@@ -29,8 +29,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("name", nargs="?", help="lesson to run; omit to list them")
     p.add_argument("--backend", default="sim", choices=sorted(BACKENDS), help="what to drive")
     p.add_argument("--config", default=str(DEFAULT_CONFIG), help="gimbal config (TOML)")
-    p.add_argument("--out", default=None, help="directory for pictures and the run log "
-                   "(default runs/lessons/NAME)")  # fmt: skip
+    p.add_argument(
+        "--out",
+        default=None,
+        help="directory for pictures and the run log (default runs/lessons/NAME)",
+    )
     p.add_argument("--quick", action="store_true", help="short holds (for tests and CI)")
     add_bus_arguments(p, with_backend=True)
     add_web_arguments(p)
@@ -47,10 +50,18 @@ def print_result(result: object, out: TextIO) -> None:
         print(line, file=out)
     rows = [["#", "check", "library", "measured", "|diff|", "tolerance", "from", "ok"]]
     for i, c in enumerate(r.checks, start=1):  # type: ignore[attr-defined]
-        rows.append([
-            str(i), c.label, f"{c.expected:.4g}", f"{c.got:.4g}", f"{c.error:.3g}",
-            f"{c.tolerance:.3g}{c.unit}", c.source, "yes" if c.ok else "NO",
-        ])  # fmt: skip
+        rows.append(
+            [
+                str(i),
+                c.label,
+                f"{c.expected:.4g}",
+                f"{c.got:.4g}",
+                f"{c.error:.3g}",
+                f"{c.tolerance:.3g}{c.unit}",
+                c.source,
+                "yes" if c.ok else "NO",
+            ]
+        )
     print(file=out)
     print_table(rows, out)
     if r.log is not None:  # type: ignore[attr-defined]

@@ -41,8 +41,10 @@ def handle(args: argparse.Namespace) -> int:
 
     s = replay(args.log, args.video, fps=args.fps, web=web_options(args))
     print(f"replayed {s.log}: {s.ticks} ticks, {s.duration:.2f} s")
-    print(f"  logged orientation error (plan vs achieved): max {s.max_err_deg:.3f}°, "
-          f"final {s.final_err_deg:.3f}°")  # fmt: skip
+    print(
+        f"  logged orientation error (plan vs achieved): max {s.max_err_deg:.3f}°, "
+        f"final {s.final_err_deg:.3f}°"
+    )
     print(f"  model at the measured joints vs the log's FK: max {s.max_replay_err_deg:.2e}°")
     if s.video is not None:
         print(f"video: {s.video} ({s.frames} frames: planned | achieved)")

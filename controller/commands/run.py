@@ -64,10 +64,18 @@ def handle(args: argparse.Namespace) -> int:
     options = bus_options(args)
     with _sigterm_as_interrupt():
         outcome = run_tour(
-            args.tour, args.config, backend=args.backend, rate_hz=args.rate, log=args.log,
-            plot=args.plot, video=args.video, view=args.view, web=web_options(args),
-            progress=progress_bar(sys.stderr), **options,
-        )  # fmt: skip
+            args.tour,
+            args.config,
+            backend=args.backend,
+            rate_hz=args.rate,
+            log=args.log,
+            plot=args.plot,
+            video=args.video,
+            view=args.view,
+            web=web_options(args),
+            progress=progress_bar(sys.stderr),
+            **options,
+        )
     if sys.stderr.isatty():
         sys.stderr.write("\n")  # end the progress line
     r = outcome.result

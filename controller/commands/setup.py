@@ -38,16 +38,20 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="set up only this joint (outer, middle, inner; repeatable; default all three)",
     )
     setup.add_argument(
-        "--baud", type=int, action="append", default=None,
+        "--baud",
+        type=int,
+        action="append",
+        default=None,
         help="also scan this baud rate (repeatable; 57600 and the config's are always scanned)",
-    )  # fmt: skip
+    )
     setup.add_argument(
         "--scan-all", action="store_true", help="scan every X-series baud rate (about 8 s)"
     )
     setup.add_argument(
-        "--yes", action="store_true",
+        "--yes",
+        action="store_true",
         help="no prompts: the servo is already connected alone, write without asking",
-    )  # fmt: skip
+    )
     setup.set_defaults(handler=handle)
 
 

@@ -36,13 +36,17 @@ def register(sub: argparse._SubParsersAction) -> None:
     turns.add_argument("--config", default=str(DEFAULT_CONFIG), help="gimbal config (TOML)")
     what = turns.add_mutually_exclusive_group()
     what.add_argument(
-        "--set", action="append", metavar="JOINT=DEG", default=None,
+        "--set",
+        action="append",
+        metavar="JOINT=DEG",
+        default=None,
         help="the joint's true angle now [°] (repeatable), e.g. outer=400",
-    )  # fmt: skip
+    )
     what.add_argument(
-        "--forget", action="store_true",
+        "--forget",
+        action="store_true",
         help="delete the saved positions: the next connect trusts the servos' readings",
-    )  # fmt: skip
+    )
     turns.add_argument("--yes", action="store_true", help="do not ask before writing")
     turns.set_defaults(handler=handle)
 

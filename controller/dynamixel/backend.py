@@ -132,8 +132,18 @@ class ServoJoint:
                 f"[[joint]] {index + 1} ({joint.name}): expected a servo with Operating Mode "
                 f"{mode.name}, got {spec.name}; choose another servo or range_deg"
             )
-        return cls(index, joint.name, joint.id, spec, joint.sign, joint.offset, mode, lo, hi,
-                   joint.max_velocity)  # fmt: skip
+        return cls(
+            index,
+            joint.name,
+            joint.id,
+            spec,
+            joint.sign,
+            joint.offset,
+            mode,
+            lo,
+            hi,
+            joint.max_velocity,
+        )
 
     def angle(self, ticks: int) -> float:
         """Present Position [ticks] -> joint angle [rad]."""
@@ -312,10 +322,17 @@ class DynamixelBackend:
         """The tick path's per-joint constants (turn offsets folded into the centre tick):
         (id, sign, sign · 2π/4096, offset, centre, lowest goal, highest goal)."""
         self._tick_map = tuple(
-            (j.id, j.sign, j.sign * 2.0 * math.pi / ct.TICKS_PER_REV, j.offset,
-             ct.CENTER_TICK - self._turns[j.id], j.lo_tick, j.hi_tick)
+            (
+                j.id,
+                j.sign,
+                j.sign * 2.0 * math.pi / ct.TICKS_PER_REV,
+                j.offset,
+                ct.CENTER_TICK - self._turns[j.id],
+                j.lo_tick,
+                j.hi_tick,
+            )
             for j in self.joints
-        )  # fmt: skip
+        )
 
     # -- lifecycle -------------------------------------------------------------------------
 
@@ -469,8 +486,10 @@ class DynamixelBackend:
         if torque:
             self._holding.add(j.id)
         # A tripped watchdog reads -1 and refuses goals until 0 is written.
-        if self.firmware[j.id] >= WATCHDOG_FIRMWARE and bus.read(j.id, spec, "Bus_Watchdog",
-                                                                  label)[0] != 0:  # fmt: skip
+        if (
+            self.firmware[j.id] >= WATCHDOG_FIRMWARE
+            and bus.read(j.id, spec, "Bus_Watchdog", label)[0] != 0
+        ):
             bus.write(j.id, spec, "Bus_Watchdog", 0, label)
         for item in ("Profile_Velocity", "Profile_Acceleration"):
             # The host plans the motion; a profile left on would smooth (and delay) every goal.
@@ -536,8 +555,11 @@ class DynamixelBackend:
     def _save_turns(self, durable: bool = True) -> None:
         """Write the multi-turn joints' last trusted positions (never raises: a full disk must
         not stop a run; the next connect then sees the older file)."""
-        ticks = {j.id: self._trusted[j.id][0] for j in self.joints
-                 if j.multi_turn and j.id in self._trusted}  # fmt: skip
+        ticks = {
+            j.id: self._trusted[j.id][0]
+            for j in self.joints
+            if j.multi_turn and j.id in self._trusted
+        }
         self._saved_at = time.monotonic()
         if ticks:
             with contextlib.suppress(OSError):
@@ -620,8 +642,7 @@ class DynamixelBackend:
         checking hardware errors, torque and plausibility."""
         state = self._read_state()
         position, velocity, effort = [], [], []
-        for (i, sign, k, offset, centre, _, _), j in zip(self._tick_map, self.joints,
-                                                           strict=True):  # fmt: skip
+        for (i, sign, k, offset, centre, _, _), j in zip(self._tick_map, self.joints, strict=True):
             r = state[i]
             position.append(k * (r.position - centre) - offset)
             if self.reads_velocity or self.reads_effort:
@@ -650,8 +671,9 @@ class DynamixelBackend:
         trusted, bound, holding = self._trusted, self._goal_bound, self._holding
         now = time.monotonic()
         since_goal = now - self._goal_t
-        for (i, sign, _, offset, centre, lo, hi), a in zip(self._tick_map, (a0, a1, a2),
-                                                            strict=True):  # fmt: skip
+        for (i, sign, _, offset, centre, lo, hi), a in zip(
+            self._tick_map, (a0, a1, a2), strict=True
+        ):
             tick = round(centre + sign * (a + offset) * scale)
             tick = lo if tick < lo else hi if tick > hi else tick
             near = trusted.get(i) if i in holding else None  # limp: the goal moves nothing
@@ -704,8 +726,9 @@ class DynamixelBackend:
         # say so. (The read sent next counts as traffic, so this is the moment to ask.)
         self._check_watchdog()
         self._now = time.monotonic() - self._t0
-        self.bus.begin_sync_read(self.ids, ct.INDIRECT_DATA_BASE, len(self._block), "the tick",
-                                 fast=self.fast_read)  # fmt: skip
+        self.bus.begin_sync_read(
+            self.ids, ct.INDIRECT_DATA_BASE, len(self._block), "the tick", fast=self.fast_read
+        )
         return self._now
 
     @contextlib.contextmanager
@@ -747,9 +770,15 @@ class DynamixelBackend:
         attempts = 1 + (self.bus.retries if retries is None else retries)
         for attempt in range(attempts):
             blocks, alert = self.bus.sync_read(
-                self.ids, self._labels, ct.INDIRECT_DATA_BASE, len(self._block), "the tick",
-                fast=self.fast_read, retries=retries, raw=True,
-            )  # fmt: skip
+                self.ids,
+                self._labels,
+                ct.INDIRECT_DATA_BASE,
+                len(self._block),
+                "the tick",
+                fast=self.fast_read,
+                retries=retries,
+                raw=True,
+            )
             if alert:
                 self.check_hardware_errors()  # raises, naming the servo and the error
             state = {i: self._parse(b) for i, b in blocks.items()}
@@ -803,8 +832,9 @@ class DynamixelBackend:
 
     def _map_lost(self, j: ServoJoint) -> bool:
         """Whether the servo's first Indirect Address is no longer the tick block's."""
-        mapped, _ = self.bus.read_bytes(j.id, ct.INDIRECT_ADDRESS_BASE, 2, "Indirect Address",
-                                        j.label)  # fmt: skip
+        mapped, _ = self.bus.read_bytes(
+            j.id, ct.INDIRECT_ADDRESS_BASE, 2, "Indirect Address", j.label
+        )
         return int.from_bytes(mapped, "little") != self._block[0]
 
     def _check_watchdog(self) -> None:
@@ -905,9 +935,15 @@ class DynamixelBackend:
         goal: dict[int, int] = {}
         with contextlib.suppress(CommunicationError):
             blocks, _ = self.bus.sync_read(
-                self.ids, self._labels, ct.INDIRECT_DATA_BASE, len(self._block), "the hold",
-                fast=self.fast_read, retries=retries, raw=True,
-            )  # fmt: skip
+                self.ids,
+                self._labels,
+                ct.INDIRECT_DATA_BASE,
+                len(self._block),
+                "the hold",
+                fast=self.fast_read,
+                retries=retries,
+                raw=True,
+            )
             state = {i: self._parse(b) for i, b in blocks.items()}
             now = time.monotonic()
             for j in self.joints:

@@ -458,9 +458,7 @@ class Bus:
                 time.sleep(0.0005)
         port.clearPort()
 
-    def _transact(
-        self, what: str, label: str, attempts: int, run: Any, *args: Any
-    ) -> Any:
+    def _transact(self, what: str, label: str, attempts: int, run: Any, *args: Any) -> Any:
         """``run(port, *args)`` up to ``attempts`` times, draining after each failure; the
         named error after the last."""
         failure = _AttemptError(COMM_RX_TIMEOUT, 0)
@@ -571,9 +569,7 @@ class Bus:
             return bytes(p[_PARAM + 1 : _PARAM + 1 + size]), p[_ERR]
 
         label = label or f"servo {dxl_id}"
-        return self._transact(
-            f"a read of {what}({address})", label, self._attempts(retries), run
-        )
+        return self._transact(f"a read of {what}({address})", label, self._attempts(retries), run)
 
     def write(
         self,
@@ -589,8 +585,9 @@ class Bus:
         label = label or f"servo {dxl_id}"
 
         def run(port: PortLike) -> int:
-            self._send(port, dxl_id, _WRITE, (*_to_bytes(reg.address, 2),
-                                              *_to_bytes(value, reg.size)))  # fmt: skip
+            self._send(
+                port, dxl_id, _WRITE, (*_to_bytes(reg.address, 2), *_to_bytes(value, reg.size))
+            )
             return self._receive(port, dxl_id, 4)[_ERR]
 
         error = self._transact(
@@ -613,8 +610,7 @@ class Bus:
 
         error = self._transact(f"a write of {what}({address})", label, self._attempts(None), run)
         if error & 0x7F:
-            raise _refused(label, self.where, what, address, int.from_bytes(data, "little"),
-                           error)  # fmt: skip
+            raise _refused(label, self.where, what, address, int.from_bytes(data, "little"), error)
         return error
 
     def write_no_reply(self, dxl_id: int, spec: ModelSpec, item: str, value: int) -> None:
@@ -623,8 +619,9 @@ class Bus:
         reg = spec.registers[item]
 
         def run(port: PortLike) -> None:
-            self._send(port, dxl_id, _WRITE, (*_to_bytes(reg.address, 2),
-                                              *_to_bytes(value, reg.size)))  # fmt: skip
+            self._send(
+                port, dxl_id, _WRITE, (*_to_bytes(reg.address, 2), *_to_bytes(value, reg.size))
+            )
             port.is_using = False
 
         self._transact(f"a write of {item}({reg.address})", f"servo {dxl_id}", 1, run)
@@ -869,4 +866,3 @@ def _refused(
     return CommunicationError(
         f"{label} on {where}: write of {item}({address}) = {value} refused with {text}: {hint}"
     )
-

@@ -107,8 +107,17 @@ def calibrate_joint(
     offset = round(sign * centred * _DEG_PER_TICK, 2) + 0.0  # + 0.0: no "-0"
     if offset >= 180.0:  # sign -1 at tick 0: -(-180) -> the same angle as -180
         offset -= 360.0
-    return JointCalibration(index, joint.name, joint.id, zero_ticks, turned_ticks, sign, offset,
-                            joint.sign, round(math.degrees(joint.offset), 6))  # fmt: skip
+    return JointCalibration(
+        index,
+        joint.name,
+        joint.id,
+        zero_ticks,
+        turned_ticks,
+        sign,
+        offset,
+        joint.sign,
+        round(math.degrees(joint.offset), 6),
+    )
 
 
 # --- the config as text ---------------------------------------------------------------------
@@ -195,8 +204,14 @@ class ServoReader:
     and switches torque off, so the rings turn freely; leaving closes the port and leaves torque
     off. Nothing else is written."""
 
-    def __init__(self, cfg: GimbalConfig, port: str | None = None, baudrate: int | None = None,
-                 *, sdk: Sdk = REAL_SDK) -> None:  # fmt: skip
+    def __init__(
+        self,
+        cfg: GimbalConfig,
+        port: str | None = None,
+        baudrate: int | None = None,
+        *,
+        sdk: Sdk = REAL_SDK,
+    ) -> None:
         self.cfg = cfg
         self.bus = Bus(port or cfg.dynamixel.port, baudrate or cfg.dynamixel.baudrate, sdk=sdk)
 
@@ -225,14 +240,19 @@ class ServoReader:
             raise
         return self
 
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
-                 tb: TracebackType | None) -> None:  # fmt: skip
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
         self.bus.close()
 
     def ticks(self, joint: JointConfig) -> int:
         """Present Position of ``joint``'s servo [ticks] (multi-turn in Extended Position)."""
-        return self.bus.read(joint.id, ct.model(joint.servo), "Present_Position",
-                             f"servo {joint.id} ({joint.name})")[0]  # fmt: skip
+        return self.bus.read(
+            joint.id, ct.model(joint.servo), "Present_Position", f"servo {joint.id} ({joint.name})"
+        )[0]
 
 
 def axis_words(axis: Sequence[float]) -> str:

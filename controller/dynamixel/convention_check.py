@@ -133,8 +133,9 @@ def _angle_between(a: np.ndarray, b: np.ndarray) -> float:
     return math.degrees(math.acos(max(-1.0, min(1.0, float(a @ b) / (na * nb)))))
 
 
-def _move(backend: Backend, start: Joints, target: Joints, speed: float, accel: float,
-          settle_s: float) -> JointState:  # fmt: skip
+def _move(
+    backend: Backend, start: Joints, target: Joints, speed: float, accel: float, settle_s: float
+) -> JointState:
     """Half-cosine from ``start`` to ``target`` [rad]: peak speed π·d/(2T) <= ``speed``
     [rad/s], peak acceleration π²·d/(2T²) <= ``accel`` [rad/s²]; then hold ``target`` until the
     readings are steady (at most ``settle_s`` [s]). Never a jump: the first goal is one tick's
@@ -208,8 +209,9 @@ def check_conventions(
     return rows
 
 
-def _judge(cfg: GimbalConfig, g: Gimbal, step: Step, end: Joints, seen: Seen | None,
-           tol: float) -> JointCheck:  # fmt: skip
+def _judge(
+    cfg: GimbalConfig, g: Gimbal, step: Step, end: Joints, seen: Seen | None, tol: float
+) -> JointCheck:
     """The verdict on one move: the encoders first (did it follow?), then the observer."""
     expected = np.asarray(step.axis_world) * step.angle
     measured = qmath.delta_world(g.forward(step.start), g.forward(end))
@@ -260,8 +262,18 @@ def _judge(cfg: GimbalConfig, g: Gimbal, step: Step, end: Joints, seen: Seen | N
             offset = round(math.degrees(j.offset) - zero_err, 2) + 0.0  # + 0.0: no "-0"
             fix = f"set offset_deg = {offset:g} in {where} (or run `gimbal calibrate`)"
     vec = tuple(measured.tolist())
-    return JointCheck(step, vec, moved, axis_err, seen, seen_err, zero_err,  # type: ignore[arg-type]
-                      not problem, problem, fix)  # fmt: skip
+    return JointCheck(
+        step,
+        vec,
+        moved,
+        axis_err,
+        seen,
+        seen_err,
+        zero_err,  # type: ignore[arg-type]
+        not problem,
+        problem,
+        fix,
+    )
 
 
 def _vec(v: Sequence[float]) -> str:

@@ -110,8 +110,11 @@ def scan(port: str, baudrates: Sequence[int], *, sdk: Sdk = REAL_SDK) -> list[Se
                         temp = bus.read(dxl_id, spec, "Present_Temperature")[0]
                         hw = bus.read(dxl_id, spec, "Hardware_Error_Status")[0]
                         names = ct.decode_hardware_error(hw, spec)
-                found.append(ServoInfo(dxl_id, baud, number, spec.name if spec else None, fw,
-                                       volt, temp, hw, names))  # fmt: skip
+                found.append(
+                    ServoInfo(
+                        dxl_id, baud, number, spec.name if spec else None, fw, volt, temp, hw, names
+                    )
+                )
         finally:
             bus.close()
     return found
@@ -169,8 +172,9 @@ def reboot(
             hw = bus.read(dxl_id, spec, "Hardware_Error_Status")[0]
             names = ct.decode_hardware_error(hw, spec)
         fw = bus.read(dxl_id, spec, "Firmware_Version")[0] if spec else 0
-        return ServoInfo(dxl_id, baudrate, model, spec.name if spec else None, fw, None, None,
-                         hw, names)  # fmt: skip
+        return ServoInfo(
+            dxl_id, baudrate, model, spec.name if spec else None, fw, None, None, hw, names
+        )
     finally:
         bus.close()
 

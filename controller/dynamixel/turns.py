@@ -105,7 +105,7 @@ class TurnStore:
             return {int(k): int(v) for k, v in servos.items()}
         except (ValueError, KeyError, TypeError, AttributeError):
             raise ConfigError(
-                f"{self.path}: expected saved turn counts ({{\"servos\": {{id: ticks}}}}), got "
+                f'{self.path}: expected saved turn counts ({{"servos": {{id: ticks}}}}), got '
                 f"something else; delete the file only if every multi-turn ring is within "
                 "one turn of its zero"
             ) from None

@@ -43,14 +43,30 @@ def algebra(lab: Lab) -> LessonResult:
         f"    library        {fmt_q(q, 6)}   |q₂ q₁| = {q.norm():.12f}",
         f"inverse q⁻¹ = (w, −x, −y, −z) = {q.inv()};  q⁻¹ q = {q.inv() * q}",
     )
-    res.check("formula vs library product (max component)", 0.0,
-              float(np.abs(by_hand - q.array).max()), 1e-12, "", "library")  # fmt: skip
-    run = lab.run_tour("algebra", {"waypoint": [
-        _wp("q1", q1.array, lab.hold),
-        {"name": "q2 q1", "relative": True, "quat": list(q2), "hold": lab.hold},
-        {"name": "inverse applied", "relative": True, "frame": "body", "quat": list(q.inv()),
-         "hold": lab.hold},
-    ]})  # fmt: skip
+    res.check(
+        "formula vs library product (max component)",
+        0.0,
+        float(np.abs(by_hand - q.array).max()),
+        1e-12,
+        "",
+        "library",
+    )
+    run = lab.run_tour(
+        "algebra",
+        {
+            "waypoint": [
+                _wp("q1", q1.array, lab.hold),
+                {"name": "q2 q1", "relative": True, "quat": list(q2), "hold": lab.hold},
+                {
+                    "name": "inverse applied",
+                    "relative": True,
+                    "frame": "body",
+                    "quat": list(q.inv()),
+                    "hold": lab.hold,
+                },
+            ]
+        },
+    )
     res.log = run.log_path
     p1, p21, back = run.poses["q1"], run.poses["q2 q1"], run.poses["inverse applied"]
     res.say(
@@ -60,12 +76,13 @@ def algebra(lab: Lab) -> LessonResult:
         "from q₂ q₁)",
         f"    measured after q q⁻¹ {fmt_q(back.measured)}  ({back.angle_to(quat.identity()):.3f}° "
         "from the identity)",
-    )  # fmt: skip
+    )
     res.check("q₁ measured vs library", 0.0, p1.angle_to(q1.array))
     res.check("q₂ q₁ measured vs library", 0.0, p21.angle_to(q.array))
     res.check("q q⁻¹ measured vs identity", 0.0, back.angle_to(quat.identity()))
-    fig, axes = pictures.figure(1, 2, "Quaternion algebra: components of q₁, q₂ q₁ and q q⁻¹",
-                                size=(12, 4.6))  # fmt: skip
+    fig, axes = pictures.figure(
+        1, 2, "Quaternion algebra: components of q₁, q₂ q₁ and q q⁻¹", size=(12, 4.6)
+    )
     ax = axes[0]
     names = ["q₁", "q₂", "q₂ q₁", "q⁻¹", "q⁻¹ q"]
     values = [q1.array, q2.array, q.array, q.inv().array, (q.inv() * q).array]
@@ -115,15 +132,21 @@ def euler_parameters(lab: Lab) -> LessonResult:
         f"v̂ = e/|e| = {fmt_v(m_axis, 4)}",
     )
     res.check("θ from the measured Euler parameters", 120.0, math.degrees(float(m_angle)))
-    res.check("axis direction from the measured q", 0.0,
-              math.degrees(math.acos(min(1.0, float(m_axis @ axis)))), 1.0)  # fmt: skip
-    _fig, axes = pictures.figure(1, 2, "Euler parameters of a turn by θ about v̂ = (1, 1, 1)/√3",
-                                size=(12, 4.6))  # fmt: skip
+    res.check(
+        "axis direction from the measured q",
+        0.0,
+        math.degrees(math.acos(min(1.0, float(m_axis @ axis)))),
+        1.0,
+    )
+    _fig, axes = pictures.figure(
+        1, 2, "Euler parameters of a turn by θ about v̂ = (1, 1, 1)/√3", size=(12, 4.6)
+    )
     ax = axes[0]
     th = np.linspace(0, 720, 361)
     ax.plot(th, np.cos(np.radians(th) / 2), "k", label="e₀ = cos(θ/2)")
-    ax.plot(th, np.sin(np.radians(th) / 2) / math.sqrt(3), "tab:red",
-            label="e₁ = e₂ = e₃ = sin(θ/2)/√3")  # fmt: skip
+    ax.plot(
+        th, np.sin(np.radians(th) / 2) / math.sqrt(3), "tab:red", label="e₁ = e₂ = e₃ = sin(θ/2)/√3"
+    )
     ax.plot([120] * 4, m, "o", mfc="none", color="tab:purple", ms=9, label="measured at θ = 120°")
     ax.set_xlabel("θ [°]"), ax.set_ylabel("Euler parameter")
     ax.set_xticks(range(0, 721, 90))
@@ -152,11 +175,20 @@ def complex_plane(lab: Lab) -> LessonResult:
         f"e^{{iθ}} e^{{iφ}} = {a * b:.4f} = e^{{i·90°}} = {np.exp(1j * (theta + phi)):.4f}",
         "on the gimbal: turn 30° about z, then 60° more (outer ring only)",
     )
-    run = lab.run_tour("complex-plane", {"waypoint": [
-        {"name": "theta", "axis_angle": {"axis": [0, 0, 1], "deg": 30}, "hold": lab.hold},
-        {"name": "theta+phi", "relative": True, "axis_angle": {"axis": [0, 0, 1], "deg": 60},
-         "hold": lab.hold},
-    ]})  # fmt: skip
+    run = lab.run_tour(
+        "complex-plane",
+        {
+            "waypoint": [
+                {"name": "theta", "axis_angle": {"axis": [0, 0, 1], "deg": 30}, "hold": lab.hold},
+                {
+                    "name": "theta+phi",
+                    "relative": True,
+                    "axis_angle": {"axis": [0, 0, 1], "deg": 60},
+                    "hold": lab.hold,
+                },
+            ]
+        },
+    )
     res.log = run.log_path
     headings = {}
     for key in ("theta", "theta+phi"):
@@ -171,15 +203,18 @@ def complex_plane(lab: Lab) -> LessonResult:
         "(the quaternion holds the half angle)",
     )
     res.check("measured heading after θ + φ", 90.0, math.degrees(np.angle(h)))
-    res.check("measured half angle atan2(z, w)", 45.0,
-              math.degrees(math.atan2(q[3], q[0])), 0.25)  # fmt: skip
-    fig, axes = pictures.figure(1, 1, "The complex plane: multiplying unit numbers adds angles",
-                                size=(6.4, 6.2))  # fmt: skip
+    res.check("measured half angle atan2(z, w)", 45.0, math.degrees(math.atan2(q[3], q[0])), 0.25)
+    fig, axes = pictures.figure(
+        1, 1, "The complex plane: multiplying unit numbers adds angles", size=(6.4, 6.2)
+    )
     ax = axes[0]
     t = np.linspace(0, 2 * np.pi, 200)
     ax.plot(np.cos(t), np.sin(t), color="0.7", lw=1)
-    for z, label, c in ((a, "e^{iθ}, θ = 30°", "tab:orange"), (b, "e^{iφ}, φ = 60°", "tab:green"),
-                        (a * b, "e^{iθ} e^{iφ} (library)", "tab:blue")):  # fmt: skip
+    for z, label, c in (
+        (a, "e^{iθ}, θ = 30°", "tab:orange"),
+        (b, "e^{iφ}, φ = 60°", "tab:green"),
+        (a * b, "e^{iθ} e^{iφ} (library)", "tab:blue"),
+    ):
         ax.annotate("", (z.real, z.imag), (0, 0), arrowprops={"arrowstyle": "->", "color": c})
         ax.plot(z.real, z.imag, "o", color=c, label=label)
     for key, marker in (("theta", "s"), ("theta+phi", "D")):
@@ -225,13 +260,24 @@ def half_angle(lab: Lab) -> LessonResult:
         f"    e^{{θn}} v             {naive}  (w ≠ 0: not even a vector)",
         f"    e^{{θn/2}} v e^{{−θn/2}} {sandwich}  (= q p q⁻¹)",
     )
-    res.check("sandwich vs Rodrigues (max component)", 0.0,
-              float(np.abs(sandwich.vector - rod).max()), 1e-12, "", "library")  # fmt: skip
-    run = lab.run_tour("half-angle", {"waypoint": [
-        _wp("special", quat.from_axis_angle(Y, math.pi / 2), lab.hold),
-        _wp("home", quat.identity(), 0.0),
-        _wp("general", q.array, lab.hold),
-    ]})  # fmt: skip
+    res.check(
+        "sandwich vs Rodrigues (max component)",
+        0.0,
+        float(np.abs(sandwich.vector - rod).max()),
+        1e-12,
+        "",
+        "library",
+    )
+    run = lab.run_tour(
+        "half-angle",
+        {
+            "waypoint": [
+                _wp("special", quat.from_axis_angle(Y, math.pi / 2), lab.hold),
+                _wp("home", quat.identity(), 0.0),
+                _wp("general", q.array, lab.hold),
+            ]
+        },
+    )
     res.log = run.log_path
     z_special = quat.rotate(run.poses["special"].measured, Z)
     z_general = quat.rotate(run.poses["general"].measured, Z)
@@ -245,8 +291,9 @@ def half_angle(lab: Lab) -> LessonResult:
     )
     res.check("payload z after e^{(π/2)j}: angle to i", 0.0, err_s)
     res.check("payload z after the general turn: angle to Rodrigues", 0.0, err_g)
-    fig, axes = pictures.figure(1, 2, "Why θ/2: where does v = k go when turned by θ?",
-                                size=(12, 4.8))  # fmt: skip
+    fig, axes = pictures.figure(
+        1, 2, "Why θ/2: where does v = k go when turned by θ?", size=(12, 4.8)
+    )
     thetas = np.linspace(0, 2 * np.pi, 181)
     for ax, axis, title in (
         (axes[0], Y, "v ⊥ n̂: n̂ = j"),
@@ -305,8 +352,10 @@ def rotate_vector(lab: Lab) -> LessonResult:
     rows = []
     for name, v in (("nose x", X), ("left y", Y), ("up z", Z)):
         p2 = q * Quaternion(0, *v) * q.conj()
-        res.say(f"    p₁ = (0, {fmt_v(v, 0)[1:-1]}) → q p₁ q⁻¹ = {p2};  R p₁ = "
-                f"{fmt_v(q.to_matrix() @ v, 4)}")  # fmt: skip
+        res.say(
+            f"    p₁ = (0, {fmt_v(v, 0)[1:-1]}) → q p₁ q⁻¹ = {p2};  R p₁ = "
+            f"{fmt_v(q.to_matrix() @ v, 4)}"
+        )
         rows.append((name, v, p2.vector))
     run = lab.run_tour("rotate-vector", {"waypoint": [_wp("q", q.array, lab.hold)]})
     res.log = run.log_path
@@ -316,9 +365,12 @@ def rotate_vector(lab: Lab) -> LessonResult:
         err = math.degrees(math.acos(min(1.0, float(got @ p2))))
         res.say(f"    measured payload {name}: {fmt_v(got, 4)}  ({err:.3f}° from q p₁ q⁻¹)")
         res.check(f"measured {name} vs q p₁ q⁻¹", 0.0, err)
-    res.pictures.append(pictures.poses_figure(
-        lab.path("rotate-vector.png"),
-        "p₂ = q p₁ q⁻¹ for the payload's axes, q = ZYX(40°, −30°, 20°): solid library, dashed "
-        "measured", [("q p₁ q⁻¹ of x, y, z", q.array, m)],
-    ))  # fmt: skip
+    res.pictures.append(
+        pictures.poses_figure(
+            lab.path("rotate-vector.png"),
+            "p₂ = q p₁ q⁻¹ for the payload's axes, q = ZYX(40°, −30°, 20°): solid library, dashed "
+            "measured",
+            [("q p₁ q⁻¹ of x, y, z", q.array, m)],
+        )
+    )
     return res

@@ -57,8 +57,9 @@ def _direct(steps: Sequence[str], frame: str, label: str, hold: float) -> list[d
 def _playable(lab: Lab, name: str, waypoints: list[dict[str, Any]]) -> str | None:
     """None if the planner accepts the steps from the zero pose, else its reason (one line)."""
     try:
-        plan(lab.tour(name, {"waypoint": waypoints}), lab.config.motion_limits(),
-             lab.config.gimbal())  # fmt: skip
+        plan(
+            lab.tour(name, {"waypoint": waypoints}), lab.config.motion_limits(), lab.config.gimbal()
+        )
     except (LimitError, UnreachableError) as err:
         return str(err).split(": ", 2)[-1]
     return None
@@ -75,9 +76,12 @@ def check_turns(steps: Sequence[str], frame: str) -> None:
 
 
 def compose_lab(
-    lab: Lab, steps: Sequence[str], frame: str = "world", render: bool = True,
+    lab: Lab,
+    steps: Sequence[str],
+    frame: str = "world",
+    render: bool = True,
     name: str = "compose",
-) -> LessonResult:  # fmt: skip
+) -> LessonResult:
     """Play ``steps`` and then their reverse on ``lab``'s backend; see the module docstring.
 
     Raises ``ConfigError`` (one line) for a malformed step, an unknown axis or frame.
@@ -127,7 +131,7 @@ def compose_lab(
             f"    rotation vector 2 log q = {fmt_v(rv, 2, '°')}  (|r| = {np.linalg.norm(rv):.2f}°)",
             f"    measured payload q = {fmt_q(m)}  "
             f"({run.poses[label].angle_to(q):.3f}° from q_{label})",
-        )  # fmt: skip
+        )
         res.check(f"q_{label} measured vs library (angle)", 0.0, run.poses[label].angle_to(q))
     lib_angle = math.degrees(float(quat.angle(q_a, q_b)))
     got_angle = math.degrees(float(quat.angle(meas["A"], meas["B"])))
@@ -154,8 +158,9 @@ def compose_lab(
     ]
     if render:
         frames = pictures.render_poses([run.poses["A"].joints, run.poses["B"].joints])
-        res.pictures.append(pictures.frames_figure(lab.path(f"{name}.png"), title, frames,
-                                                   captions))  # fmt: skip
+        res.pictures.append(
+            pictures.frames_figure(lab.path(f"{name}.png"), title, frames, captions)
+        )
     res.pictures.append(
         pictures.poses_figure(
             lab.path(f"{name}-axes.png"),

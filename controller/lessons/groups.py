@@ -34,8 +34,14 @@ def composition(lab: Lab) -> LessonResult:
         f"(q₂ q₁) p (q₂ q₁)⁻¹ = {fmt_v(once, 4)}",
         f"q₂ q₁ = {q2 * q1},  q₁ q₂ = {q1 * q2}",
     ]
-    res.check("twice rotated vs rotated by q₂ q₁", 0.0, float(np.abs(twice - once).max()),
-              1e-12, "", "library")  # fmt: skip
+    res.check(
+        "twice rotated vs rotated by q₂ q₁",
+        0.0,
+        float(np.abs(twice - once).max()),
+        1e-12,
+        "",
+        "library",
+    )
     return res
 
 
@@ -82,22 +88,34 @@ def tangent_space(lab: Lab) -> LessonResult:
     res.check("max |q·q̇|/|q̇| (tangent) ×100", 0.0, 100 * tangent.max(), 1.0, "%")
     res.check("max |w(q⁻¹q̇)| / |q⁻¹q̇| ×100", 0.0, 100 * w_rel.max(), 1.0, "%")
     res.check("direction of measured ω vs the axis", 0.0, dir_err, 2.0)
-    res.check("measured |ω| at peak vs plan", float(np.degrees(np.linalg.norm(planned))),
-              float(np.degrees(np.linalg.norm(omega_world))), 5.0, "°/s")  # fmt: skip
-    fig, axes = pictures.figure(1, 2, "Tangent space: velocities of a unit quaternion",
-                                size=(12, 4.6))  # fmt: skip
+    res.check(
+        "measured |ω| at peak vs plan",
+        float(np.degrees(np.linalg.norm(planned))),
+        float(np.degrees(np.linalg.norm(omega_world))),
+        5.0,
+        "°/s",
+    )
+    fig, axes = pictures.figure(
+        1, 2, "Tangent space: velocities of a unit quaternion", size=(12, 4.6)
+    )
     ax = axes[0]
     ax.plot(t, np.sum(q * qd, axis=1), "k", lw=2, label="q·q̇ (measured) = 0: tangent to S³")
     for i, c in enumerate("wxyz"):
-        ax.plot(t, 2 * body[:, i], color=("0.5", *pictures.AXIS_COLOURS)[i],
-                ls="--" if i == 0 else "-", label=f"2 q⁻¹q̇, {c} component")  # fmt: skip
+        ax.plot(
+            t,
+            2 * body[:, i],
+            color=("0.5", *pictures.AXIS_COLOURS)[i],
+            ls="--" if i == 0 else "-",
+            label=f"2 q⁻¹q̇, {c} component",
+        )
     ax.set_xlabel("time [s]"), ax.set_ylabel("[1/s] (ω_body components are rad/s)")
     ax.set_title("measured: 2 q⁻¹ q̇ = (0, ω_body): w stays 0")
     ax.legend(fontsize=7)
     ax = axes[1]
     plan_all = run.trajectory.sample(t)
-    ax.plot(t, np.degrees(np.linalg.norm(plan_all.omega, axis=1)), lw=3, alpha=0.4,
-            label="|ω| planned")  # fmt: skip
+    ax.plot(
+        t, np.degrees(np.linalg.norm(plan_all.omega, axis=1)), lw=3, alpha=0.4, label="|ω| planned"
+    )
     ax.plot(t, np.degrees(np.linalg.norm(2 * body[:, 1:], axis=1)), "--", label="|ω| measured")
     ax.set_xlabel("time [s]"), ax.set_ylabel("angular speed [°/s]")
     ax.set_title("the tangent vector's length is the angular speed / 2")
@@ -115,15 +133,34 @@ def double_cover(lab: Lab) -> LessonResult:
         f"q = {q}, −q = {-q}",
         f"    q p q⁻¹ = {fmt_v(q.rotate(p), 4)}, (−q) p (−q)⁻¹ = {fmt_v((-q).rotate(p), 4)}",
     )
-    res.check("q p q⁻¹ vs (−q) p (−q)⁻¹", 0.0,
-              float(np.abs(q.rotate(p) - (-q).rotate(p)).max()), 1e-12, "", "library")  # fmt: skip
-    steps = [{"relative": True, "axis_angle": {"axis": [1, 0, 0], "deg": 90},
-              "name": f"{90 * k}°", "hold": lab.hold if k in (4, 8) else 0.0}
-             for k in range(1, 9)]  # fmt: skip
-    run = lab.run_tour("double-cover", {"waypoint": [
-        _wp("q", q.array, lab.hold), _wp("-q", (-q).array, lab.hold),
-        _wp("home", quat.identity(), lab.hold), *steps,
-    ]})  # fmt: skip
+    res.check(
+        "q p q⁻¹ vs (−q) p (−q)⁻¹",
+        0.0,
+        float(np.abs(q.rotate(p) - (-q).rotate(p)).max()),
+        1e-12,
+        "",
+        "library",
+    )
+    steps = [
+        {
+            "relative": True,
+            "axis_angle": {"axis": [1, 0, 0], "deg": 90},
+            "name": f"{90 * k}°",
+            "hold": lab.hold if k in (4, 8) else 0.0,
+        }
+        for k in range(1, 9)
+    ]
+    run = lab.run_tour(
+        "double-cover",
+        {
+            "waypoint": [
+                _wp("q", q.array, lab.hold),
+                _wp("-q", (-q).array, lab.hold),
+                _wp("home", quat.identity(), lab.hold),
+                *steps,
+            ]
+        },
+    )
     res.log = run.log_path
     a, b = run.poses["q"], run.poses["-q"]
     moved = math.degrees(float(quat.angle(a.measured, b.measured)))
@@ -152,8 +189,9 @@ def double_cover(lab: Lab) -> LessonResult:
     fk_q = run.column_q("fk")
     start = run.poses["home"].t
     sel = t >= start - 0.5
-    fig, axes = pictures.figure(2, 1, "Double cover: two full turns about x (the belt trick)",
-                                size=(10, 7.5))  # fmt: skip
+    fig, axes = pictures.figure(
+        2, 1, "Double cover: two full turns about x (the belt trick)", size=(10, 7.5)
+    )
     ax = axes[0]
     for i, c in enumerate("wx"):
         ax.plot(
@@ -184,8 +222,12 @@ def double_cover(lab: Lab) -> LessonResult:
     ax = axes[1]
     meas = run.column_joints("meas")
     ax.plot(t[sel], np.degrees(meas[sel, 2]), color="tab:olive", label="roll joint, measured")
-    ax.plot(t[sel], [run.poses["home"].angle_to(x) for x in run.column_q("achieved")[sel]],
-            color="tab:purple", label="payload angle from home [°] (sensor)")  # fmt: skip
+    ax.plot(
+        t[sel],
+        [run.poses["home"].angle_to(x) for x in run.column_q("achieved")[sel]],
+        color="tab:purple",
+        label="payload angle from home [°] (sensor)",
+    )
     ax.set_yticks(range(0, 721, 90))
     ax.set_xlabel("time [s]"), ax.set_ylabel("angle [°]")
     ax.legend(fontsize=8)
@@ -206,8 +248,9 @@ def exp_log(lab: Lab) -> LessonResult:
         f"    log(exp(τ)) = {fmt_v(quat.log(q), 4)};  rotation vector 2 log q = "
         f"{fmt_v(np.degrees(quat.to_rotvec(q)), 2, '°')}",
     )
-    res.check("|log(exp τ) − τ|", 0.0, float(np.linalg.norm(quat.log(q) - tau)), 1e-12, "rad",
-              "library")  # fmt: skip
+    res.check(
+        "|log(exp τ) − τ|", 0.0, float(np.linalg.norm(quat.log(q) - tau)), 1e-12, "rad", "library"
+    )
     run = lab.run_tour("exp-log", {"waypoint": [_wp("q", q, lab.hold)]})
     res.log = run.log_path
     meas = run.column_q("achieved")
@@ -222,8 +265,12 @@ def exp_log(lab: Lab) -> LessonResult:
         "    along the move 2 log q stays on the line through 0 along n̂: "
         f"max {off_line.max():.3f}° off",
     )
-    res.check("θ/2 = |log q| measured", 50.0, math.degrees(float(np.linalg.norm(quat.log(m)))),
-              POSE_TOLERANCE_DEG / 2)  # fmt: skip
+    res.check(
+        "θ/2 = |log q| measured",
+        50.0,
+        math.degrees(float(np.linalg.norm(quat.log(m)))),
+        POSE_TOLERANCE_DEG / 2,
+    )
     res.check("measured 2 log q off the line n̂ (max)", 0.0, float(off_line.max()), 1.0)
     fig = pictures.figure(1, 2, "", size=(12, 5))[0]
     fig.clf()
@@ -237,8 +284,13 @@ def exp_log(lab: Lab) -> LessonResult:
     ax.legend(fontsize=8)
     ax = fig.add_subplot(1, 2, 2)
     t = run.log["t"]
-    ax.plot(t, np.degrees(np.linalg.norm(quat.log(run.column_q("plan")), axis=1)), lw=3, alpha=0.4,
-            label="|log q| planned = θ(t)/2")  # fmt: skip
+    ax.plot(
+        t,
+        np.degrees(np.linalg.norm(quat.log(run.column_q("plan")), axis=1)),
+        lw=3,
+        alpha=0.4,
+        label="|log q| planned = θ(t)/2",
+    )
     ax.plot(t, np.degrees(np.linalg.norm(quat.log(meas), axis=1)), "--", label="|log q| measured")
     ax.set_xlabel("time [s]"), ax.set_ylabel("|log q| [°]")
     ax.legend(fontsize=8)
@@ -256,8 +308,13 @@ def deltas(lab: Lab) -> LessonResult:
     lecture = quat.multiply(quat.exp(vb / 2), q1)
     wrong = math.degrees(float(quat.angle(lecture, q2)))
     c1, c2 = quat.from_axis_angle(Z, 0.5), quat.from_axis_angle(Z, 1.4)
-    c_ok = math.degrees(float(quat.angle(quat.multiply(quat.exp(quat.log(
-        quat.multiply(quat.conjugate(c1), c2))), c1), c2)))  # fmt: skip
+    c_ok = math.degrees(
+        float(
+            quat.angle(
+                quat.multiply(quat.exp(quat.log(quat.multiply(quat.conjugate(c1), c2))), c1), c2
+            )
+        )
+    )
     res.say(
         f"q₁ = 90° about z = {fmt_q(q1)}, q₂ = q₁ · (60° about body x) = {fmt_q(q2)}",
         f"    body  v_b = 2 log(q₁⁻¹ q₂) = {fmt_v(np.degrees(vb), 2, '°')}: q₂ = q₁ exp(v_b/2)",
@@ -266,24 +323,55 @@ def deltas(lab: Lab) -> LessonResult:
         f"    lecture: exp(log(q₁⁻¹ q₂)) q₁ = {fmt_q(lecture)}: {wrong:.3f}° from q₂",
         f"    (for commuting q₁, q₂, both about z, the lecture's formula is exact: {c_ok:.1e}°)",
     )
-    res.check("v_w vs q₁ v_b q₁⁻¹", 0.0, float(np.abs(vw - quat.rotate(q1, vb)).max()), 1e-12,
-              "rad", "library")  # fmt: skip
+    res.check(
+        "v_w vs q₁ v_b q₁⁻¹",
+        0.0,
+        float(np.abs(vw - quat.rotate(q1, vb)).max()),
+        1e-12,
+        "rad",
+        "library",
+    )
     res.check("lecture's formula with commuting q's", 0.0, c_ok, 1e-9, "°", "library")
     back = _wp("back at q1", q1, 0.0)
-    run = lab.run_tour("deltas", {"waypoint": [
-        _wp("q1", q1, lab.hold),
-        {"name": "body", "relative": True, "frame": "body",
-         "rotvec_deg": np.degrees(vb).tolist(), "hold": lab.hold}, back,
-        {"name": "world", "relative": True, "frame": "world",
-         "rotvec_deg": np.degrees(vw).tolist(), "hold": lab.hold}, dict(back, name="again q1"),
-        {"name": "lecture", "relative": True, "frame": "world",
-         "rotvec_deg": np.degrees(vb).tolist(), "hold": lab.hold},
-    ]})  # fmt: skip
+    run = lab.run_tour(
+        "deltas",
+        {
+            "waypoint": [
+                _wp("q1", q1, lab.hold),
+                {
+                    "name": "body",
+                    "relative": True,
+                    "frame": "body",
+                    "rotvec_deg": np.degrees(vb).tolist(),
+                    "hold": lab.hold,
+                },
+                back,
+                {
+                    "name": "world",
+                    "relative": True,
+                    "frame": "world",
+                    "rotvec_deg": np.degrees(vw).tolist(),
+                    "hold": lab.hold,
+                },
+                dict(back, name="again q1"),
+                {
+                    "name": "lecture",
+                    "relative": True,
+                    "frame": "world",
+                    "rotvec_deg": np.degrees(vb).tolist(),
+                    "hold": lab.hold,
+                },
+            ]
+        },
+    )
     res.log = run.log_path
     res.say("on the gimbal, from q₁ each time:")
     panels = []
-    for key, label, lib in (("body", "q₁ exp(v_b/2)", q2), ("world", "exp(v_w/2) q₁", q2),
-                            ("lecture", "exp(v_b/2) q₁ (lecture)", lecture)):  # fmt: skip
+    for key, label, lib in (
+        ("body", "q₁ exp(v_b/2)", q2),
+        ("world", "exp(v_w/2) q₁", q2),
+        ("lecture", "exp(v_b/2) q₁ (lecture)", lecture),
+    ):
         pose = run.poses[key]
         to_q2 = pose.angle_to(q2)
         res.say(f"    {label:26s} measured {fmt_q(pose.measured)}: {to_q2:7.3f}° from q₂")
@@ -291,11 +379,14 @@ def deltas(lab: Lab) -> LessonResult:
         res.check(f"{label}: measured angle to q₂", expected, to_q2)
         panels.append((f"{label}\n{to_q2:.1f}° from q₂ (measured)", lib, pose.measured))
     res.values["lecture_error_deg"] = wrong
-    res.pictures.append(pictures.poses_figure(
-        lab.path("deltas.png"),
-        "From q₁ = 90° about z to q₂ = q₁ · (60° about body x): which formula lands on q₂?"
-        "  solid: library, dashed: measured", panels,
-    ))  # fmt: skip
+    res.pictures.append(
+        pictures.poses_figure(
+            lab.path("deltas.png"),
+            "From q₁ = 90° about z to q₂ = q₁ · (60° about body x): which formula lands on q₂?"
+            "  solid: library, dashed: measured",
+            panels,
+        )
+    )
     return res
 
 
@@ -304,11 +395,13 @@ def _zyx_matrix(yaw: float, pitch: float, roll: float, lecture: bool = False) ->
     corrected (s₁s₃ + c₁c₃s₂) or, with ``lecture``, as printed (s₁s₃ + c₁c₃c₂)."""
     c1, c2, c3 = math.cos(yaw), math.cos(pitch), math.cos(roll)
     s1, s2, s3 = math.sin(yaw), math.sin(pitch), math.sin(roll)
-    return np.array([
-        [c1 * c2, c1 * s2 * s3 - c3 * s1, s1 * s3 + c1 * c3 * (c2 if lecture else s2)],
-        [c2 * s1, c1 * c3 + s1 * s2 * s3, c3 * s1 * s2 - c1 * s3],
-        [-s2, c2 * s3, c2 * c3],
-    ])  # fmt: skip
+    return np.array(
+        [
+            [c1 * c2, c1 * s2 * s3 - c3 * s1, s1 * s3 + c1 * c3 * (c2 if lecture else s2)],
+            [c2 * s1, c1 * c3 + s1 * s2 * s3, c3 * s1 * s2 - c1 * s3],
+            [-s2, c2 * s3, c2 * c3],
+        ]
+    )
 
 
 def euler_angles(lab: Lab) -> LessonResult:
@@ -329,8 +422,14 @@ def euler_angles(lab: Lab) -> LessonResult:
         f"    entry (1,3): corrected s₁s₃ + c₁c₃s₂ = {R_formula[0, 2]:+.5f}, to_matrix(q) = "
         f"{R_lib[0, 2]:+.5f}; the lecture's s₁s₃ + c₁c₃c₂ = {R_lecture[0, 2]:+.5f} (a slip)",
     )
-    res.check("matrix formula (corrected) vs to_matrix(q)", 0.0,
-              float(np.abs(R_formula - R_lib).max()), 1e-12, "", "library")  # fmt: skip
+    res.check(
+        "matrix formula (corrected) vs to_matrix(q)",
+        0.0,
+        float(np.abs(R_formula - R_lib).max()),
+        1e-12,
+        "",
+        "library",
+    )
     res.values["lecture_entry_error"] = float(abs(R_lecture[0, 2] - R_lib[0, 2]))
     run = lab.run_tour(
         "euler-angles",
@@ -351,8 +450,12 @@ def euler_angles(lab: Lab) -> LessonResult:
     for i, name in enumerate(("yaw (outer joint)", "pitch (middle joint)", "roll (inner joint)")):
         res.check(f"measured {name}", deg[i], math.degrees(pose.joints[i]))
     res.check("measured q vs library", 0.0, pose.angle_to(q))
-    fig, axes = pictures.figure(1, 3, "ZYX Euler angles (30°, 20°, 40°): the matrix, entry by "
-                                "entry, and the pose", size=(15, 4.8))  # fmt: skip
+    fig, axes = pictures.figure(
+        1,
+        3,
+        "ZYX Euler angles (30°, 20°, 40°): the matrix, entry by entry, and the pose",
+        size=(15, 4.8),
+    )
     matrices = (
         (axes[0], R_formula, "Z₁Y₂X₃ with (1,3) = s₁s₃ + c₁c₃s₂ (corrected)"),
         (axes[1], R_lecture - R_lib, "lecture's matrix − to_matrix(q)"),

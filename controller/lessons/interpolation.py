@@ -25,8 +25,12 @@ from controller.planner import Segment, SlerpPath, Trajectory
 from controller.timing import sample_path, time_law, usage_of
 
 Array = np.ndarray
-COLOURS = {"SLERP": "tab:blue", "Euler XYZ": "tab:orange", "joints": "tab:green",
-           "NLERP": "tab:red"}  # fmt: skip
+COLOURS = {
+    "SLERP": "tab:blue",
+    "Euler XYZ": "tab:orange",
+    "joints": "tab:green",
+    "NLERP": "tab:red",
+}
 
 
 def _methods(lab: Lab, qa: Array, qb: Array) -> dict[str, Callable[[Array], Array]]:
@@ -66,12 +70,25 @@ def slerp(lab: Lab) -> LessonResult:
         nonlocal t, theta0
         q_end = tuple(grid.q[-1].tolist())  # type: ignore[attr-defined]
         theta0 = grid.theta[-1]  # type: ignore[attr-defined]
-        segments.append(Segment("move", t, t + law.duration, (len(segments),), None, q_end,  # type: ignore[attr-defined]
-                                tuple(theta0.tolist()), path, law, grid,
-                                usage_of(law, grid, limits)))  # type: ignore[arg-type]  # fmt: skip
+        segments.append(
+            Segment(
+                "move",
+                t,
+                t + law.duration,
+                (len(segments),),
+                None,
+                q_end,  # type: ignore[attr-defined]
+                tuple(theta0.tolist()),
+                path,
+                law,
+                grid,
+                usage_of(law, grid, limits),
+            )
+        )  # type: ignore[arg-type]
         t += law.duration  # type: ignore[attr-defined]
-        segments.append(Segment("hold", t, t + lab.hold, (len(segments),), name, q_end,
-                                tuple(theta0.tolist())))  # fmt: skip
+        segments.append(
+            Segment("hold", t, t + lab.hold, (len(segments),), name, q_end, tuple(theta0.tolist()))
+        )
         t += lab.hold
 
     def geodesic(q_from: Array, q_to: Array, name: str) -> None:
@@ -86,12 +103,19 @@ def slerp(lab: Lab) -> LessonResult:
     scale = 1.0
     for grid in grids.values():
         u = usage_of(probe, grid, limits)
-        scale = max(scale, u.angular_velocity, *u.joint_velocity,
-                    math.sqrt(u.angular_acceleration), *np.sqrt(u.joint_acceleration))  # fmt: skip
+        scale = max(
+            scale,
+            u.angular_velocity,
+            *u.joint_velocity,
+            math.sqrt(u.angular_acceleration),
+            *np.sqrt(u.joint_acceleration),
+        )
     duration = 1.05 * scale
     law = min_jerk_law(duration, L)
-    res.say(f"the same time law for all four: minimum jerk over {duration:.2f} s "
-            "(the most demanding path at its limit)")  # fmt: skip
+    res.say(
+        f"the same time law for all four: minimum jerk over {duration:.2f} s "
+        "(the most demanding path at its limit)"
+    )
     geodesic(np.asarray(quat.identity()), qa, "start")
     names = list(paths)
     for i, name in enumerate(names):
@@ -114,13 +138,16 @@ def slerp(lab: Lab) -> LessonResult:
     rows = np.flatnonzero(seg_col == i_slerp)
     t_in = tt[rows] - segments[i_slerp].t0
     lags = np.arange(0.0, 0.2, 0.0025)
-    cost = [np.sum((meas_speed[rows] - np.degrees(law.sample(t_in - dt / 2 - d)[1])) ** 2)
-            for d in lags]  # fmt: skip
+    cost = [
+        np.sum((meas_speed[rows] - np.degrees(law.sample(t_in - dt / 2 - d)[1])) ** 2) for d in lags
+    ]
     lag = float(lags[int(np.argmin(cost))])
     res.values["lag_s"] = lag
     curves = {}
-    res.say(f"{'path':10s} {'turned (plan / measured)':>26s} {'peak |ω| plan / meas':>22s} "
-            f"{'|ω|/(L ṡ) min–max':>18s}  end vs q_b (measured)")  # fmt: skip
+    res.say(
+        f"{'path':10s} {'turned (plan / measured)':>26s} {'peak |ω| plan / meas':>22s} "
+        f"{'|ω|/(L ṡ) min–max':>18s}  end vs q_b (measured)"
+    )
     for name in names:
         i = next(k for k, s in enumerate(segments) if s.path is paths[name])
         rows = np.flatnonzero(seg_col == i)
@@ -135,14 +162,22 @@ def slerp(lab: Lab) -> LessonResult:
         turned_meas = float(np.sum(meas_speed[rows]) * dt)
         wn = np.linalg.norm(paths[name].rate(np.linspace(0, L, 400)), axis=1)
         end = run.poses[name].angle_to(qb)
-        res.say(f"{name:10s} {turned_plan:11.2f}° / {turned_meas:7.2f}°    "
-                f"{plan_speed[rows].max():8.2f} / {meas_speed[rows].max():6.2f}°/s "
-                f"{ratio.min():8.3f}–{ratio.max():.3f}   {end:.3f}°")  # fmt: skip
+        res.say(
+            f"{name:10s} {turned_plan:11.2f}° / {turned_meas:7.2f}°    "
+            f"{plan_speed[rows].max():8.2f} / {meas_speed[rows].max():6.2f}°/s "
+            f"{ratio.min():8.3f}–{ratio.max():.3f}   {end:.3f}°"
+        )
         res.check(f"{name}: end pose vs q_b", 0.0, end)
         res.check(f"{name}: angle turned, measured vs plan", turned_plan, turned_meas, 2.0)
         if name == "SLERP":
-            res.check("SLERP: spread of |w(u)| along the path", 0.0, float(np.ptp(wn)), 1e-3, "",
-                      "library")  # fmt: skip
+            res.check(
+                "SLERP: spread of |w(u)| along the path",
+                0.0,
+                float(np.ptp(wn)),
+                1e-3,
+                "",
+                "library",
+            )
         res.values[f"{name}_rate_spread"] = float(np.ptp(wn))
         plan_ratio = plan_speed[rows][mid] / np.degrees(ud[mid])
         curves[name] = (tau, plan_speed[rows], meas_speed[rows], rows, ratio, tau[mid], plan_ratio)
@@ -168,8 +203,10 @@ def slerp(lab: Lab) -> LessonResult:
 
     fig = pictures.figure(1, 1, "", size=(17, 5.4))[0]
     fig.clf()
-    fig.suptitle("The same two orientations, four interpolations, one time law s(t), "
-                 "on the gimbal (lines: plan, dots/dashes: measured payload)")  # fmt: skip
+    fig.suptitle(
+        "The same two orientations, four interpolations, one time law s(t), "
+        "on the gimbal (lines: plan, dots/dashes: measured payload)"
+    )
     ax = fig.add_subplot(1, 3, 1, projection="3d")
     pictures.unit_sphere(ax)
     for name in names:

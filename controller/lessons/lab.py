@@ -224,4 +224,3 @@ def fmt_q(q: Any, digits: int = 4) -> str:
 def fmt_v(v: Any, digits: int = 3, unit: str = "") -> str:
     """A 3-vector, e.g. ``(+1.000, +0.000, -0.000)``; ``unit`` appended to each component."""
     return "(" + ", ".join(f"{float(c):+.{digits}f}{unit}" for c in np.asarray(v)) + ")"
-

@@ -30,10 +30,12 @@ def gimbal_lock(lab: Lab) -> LessonResult:
     limit_v = min(PAYLOAD_LIMIT_DEG_S, joint_limit)
     waypoints = []
     for p in pitches:
-        waypoints.append({"name": f"pitch {p:g}", "euler": {"seq": "ZYX", "deg": [0, p, 0]},
-                          "hold": lab.hold})  # fmt: skip
-        waypoints.append({"name": f"pitch {p:g} + x 10", "relative": True, "compose": ["x 10"],
-                          "hold": lab.hold})  # fmt: skip
+        waypoints.append(
+            {"name": f"pitch {p:g}", "euler": {"seq": "ZYX", "deg": [0, p, 0]}, "hold": lab.hold}
+        )
+        waypoints.append(
+            {"name": f"pitch {p:g} + x 10", "relative": True, "compose": ["x 10"], "hold": lab.hold}
+        )
     waypoints.append({"name": "home", "quat": [1, 0, 0, 0], "hold": lab.hold})
     limits = {"max_angular_velocity_deg_s": PAYLOAD_LIMIT_DEG_S}
     run = lab.run_tour("gimbal-lock", {"limits": limits, "waypoint": waypoints})
@@ -43,7 +45,7 @@ def gimbal_lock(lab: Lab) -> LessonResult:
         f"limits: payload {PAYLOAD_LIMIT_DEG_S:g}°/s, every joint {joint_limit:g}°/s",
         f"{'pitch':>6s} {'|cos θ₂|':>9s} {'θ̇ per 1°/s about x':>22s} {'10° takes':>10s} "
         f"{'peak |ω| plan':>14s} {'peak joint plan / meas':>23s}",
-    )  # fmt: skip
+    )
     t = run.log["t"]
     seg_col = run.log["segment"].astype(int)
     meas = run.column_joints("meas")
@@ -58,8 +60,11 @@ def gimbal_lock(lab: Lab) -> LessonResult:
     table = []
     previous_duration = 0.0
     for p in pitches:
-        i = next(n for n, s in enumerate(run.trajectory.segments)
-                 if s.kind == "move" and s.name == f"pitch {p:g} + x 10")  # fmt: skip
+        i = next(
+            n
+            for n, s in enumerate(run.trajectory.segments)
+            if s.kind == "move" and s.name == f"pitch {p:g} + x 10"
+        )
         seg = run.trajectory.segments[i]
         theta = np.radians([0.0, p, 0.0])
         per_unit = gimbal.joint_rates(theta, [1.0, 0.0, 0.0])  # rad/s per rad/s
@@ -74,10 +79,22 @@ def gimbal_lock(lab: Lab) -> LessonResult:
         )
         pose = run.poses[f"pitch {p:g} + x 10"]
         # Solving J θ̇ = x at (0, θ₂, 0): θ̇₃ = 1/cos θ₂, θ̇₁ = tan θ₂ (per unit payload rate).
-        res.check(f"pitch {p:g}°: |θ̇₃| per unit |ω| = 1/cos θ₂", 1 / measure, abs(per_unit[2]),
-                  1e-6, "", "library")  # fmt: skip
-        res.check(f"pitch {p:g}°: |θ̇₁| per unit |ω| = tan θ₂", math.tan(math.radians(p)),
-                  abs(per_unit[0]), 1e-6, "", "library")  # fmt: skip
+        res.check(
+            f"pitch {p:g}°: |θ̇₃| per unit |ω| = 1/cos θ₂",
+            1 / measure,
+            abs(per_unit[2]),
+            1e-6,
+            "",
+            "library",
+        )
+        res.check(
+            f"pitch {p:g}°: |θ̇₁| per unit |ω| = tan θ₂",
+            math.tan(math.radians(p)),
+            abs(per_unit[0]),
+            1e-6,
+            "",
+            "library",
+        )
         res.check(f"pitch {p:g}°: pose after x 10 vs plan", 0.0, pose.error_deg)
         res.check(
             f"pitch {p:g}°: peak outer joint speed measured vs plan",
@@ -86,8 +103,14 @@ def gimbal_lock(lab: Lab) -> LessonResult:
             max(6.0, 0.15 * peak_plan[0]),
             "°/s",
         )
-        res.check(f"pitch {p:g}°: the planner slows down (10° takes longer than before)",
-                  0.0, max(0.0, previous_duration - seg.duration), 1e-9, "s", "plan")  # fmt: skip
+        res.check(
+            f"pitch {p:g}°: the planner slows down (10° takes longer than before)",
+            0.0,
+            max(0.0, previous_duration - seg.duration),
+            1e-9,
+            "s",
+            "plan",
+        )
         res.values[f"duration_{p:g}"] = seg.duration
         res.values[f"peak_omega_{p:g}"] = peak_w
         table.append((p, measure, seg.duration, peak_w, peak_plan, peak_meas))
@@ -100,8 +123,12 @@ def gimbal_lock(lab: Lab) -> LessonResult:
         f" the planner turns the payload at most {joint_limit:g} · |cos θ₂| = "
         f"{joint_limit * table[-1][1]:.1f}°/s there",
     )
-    fig, axes = pictures.figure(3, 1, "Gimbal lock: the same 10° payload turn about world x, "
-                                "ever nearer pitch 90°", size=(11, 10))  # fmt: skip
+    fig, axes = pictures.figure(
+        3,
+        1,
+        "Gimbal lock: the same 10° payload turn about world x, ever nearer pitch 90°",
+        size=(11, 10),
+    )
     ax = axes[0]
     ax.plot(t, np.abs(np.cos(plan_all.joints[:, 1])), "k", label="|cos θ₂| (plan): 1 far, 0 locked")
     ax.plot(
@@ -116,8 +143,14 @@ def gimbal_lock(lab: Lab) -> LessonResult:
     for j, (name, c) in enumerate(
         zip(("outer", "middle", "inner"), ("tab:orange", "tab:cyan", "tab:olive"), strict=True)
     ):
-        ax.plot(t, np.degrees(np.abs(plan_all.joint_velocity[:, j])), color=c, lw=2.5, alpha=0.4,
-                label=f"{name} planned")  # fmt: skip
+        ax.plot(
+            t,
+            np.degrees(np.abs(plan_all.joint_velocity[:, j])),
+            color=c,
+            lw=2.5,
+            alpha=0.4,
+            label=f"{name} planned",
+        )
         ax.plot(t, meas_speed[:, j], color=c, lw=0.8, ls="--", label=f"{name} measured")
     ax.axhline(joint_limit, color="k", ls=":", label=f"joint limit {joint_limit:g}°/s")
     ax.set_xlabel("time [s]"), ax.set_ylabel("joint speed [°/s]")

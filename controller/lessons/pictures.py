@@ -27,9 +27,12 @@ AXIS_NAMES = ("x (nose)", "y", "z")
 
 
 def figure(
-    nrows: int = 1, ncols: int = 1, title: str = "", size: tuple[float, float] = (10, 5),
+    nrows: int = 1,
+    ncols: int = 1,
+    title: str = "",
+    size: tuple[float, float] = (10, 5),
     projection: str | None = None,
-) -> tuple[Any, list[Any]]:  # fmt: skip
+) -> tuple[Any, list[Any]]:
     """A figure and its axes as a flat list; ``projection="3d"`` for 3-D axes."""
     import matplotlib
 
@@ -65,10 +68,15 @@ def draw_axes(ax: Any, library: Any, measured: Any | None = None, title: str = "
         R = quat.to_matrix(q)
         for i in range(3):
             ax.plot(
-                [0, R[0, i]], [0, R[1, i]], [0, R[2, i]], style, color=AXIS_COLOURS[i],
-                lw=width, alpha=0.45 if tag == "library" else 1.0,
+                [0, R[0, i]],
+                [0, R[1, i]],
+                [0, R[2, i]],
+                style,
+                color=AXIS_COLOURS[i],
+                lw=width,
+                alpha=0.45 if tag == "library" else 1.0,
                 label=f"{AXIS_NAMES[i]} {tag}",
-            )  # fmt: skip
+            )
     ax.set_xlim(-1, 1), ax.set_ylim(-1, 1), ax.set_zlim(-1, 1)
     ax.set_xlabel("world x"), ax.set_ylabel("world y"), ax.set_zlabel("world z")
     ax.set_box_aspect((1, 1, 1))

@@ -59,9 +59,13 @@ def read_run_log(path: str | Path) -> dict[str, np.ndarray]:
 
 
 def replay(
-    log_path: str | Path, video: str | Path | None = None, fps: float = 20.0,
-    width: int = 360, height: int = 270, web: dict[str, Any] | None = None,
-) -> ReplaySummary:  # fmt: skip
+    log_path: str | Path,
+    video: str | Path | None = None,
+    fps: float = 20.0,
+    width: int = 360,
+    height: int = 270,
+    web: dict[str, Any] | None = None,
+) -> ReplaySummary:
     """Replay ``log_path`` on the model; with ``video`` (.gif) write planned | achieved frames;
     with ``web`` (``sim.web_view.WebView`` options) show the achieved joints live in browsers,
     at the pace they were recorded."""
@@ -100,13 +104,19 @@ def replay(
             label = f"achieved (measured joints)  err {log['err_deg'][k]:.2f} deg"
             draw.text((width + 8, 8), label, fill=(0, 0, 0))
             images.append(image)
-        images[0].save(str(video), save_all=True, append_images=images[1:],
-                       duration=round(1000 / fps), loop=0)  # fmt: skip
+        images[0].save(
+            str(video), save_all=True, append_images=images[1:], duration=round(1000 / fps), loop=0
+        )
     return ReplaySummary(
-        log=Path(log_path), ticks=len(t), duration=float(t[-1] - t[0]),
-        max_err_deg=float(log["err_deg"].max()), final_err_deg=float(log["err_deg"][-1]),
-        max_replay_err_deg=err, frames=len(frames), video=Path(video) if video else None,
-    )  # fmt: skip
+        log=Path(log_path),
+        ticks=len(t),
+        duration=float(t[-1] - t[0]),
+        max_err_deg=float(log["err_deg"].max()),
+        final_err_deg=float(log["err_deg"][-1]),
+        max_replay_err_deg=err,
+        frames=len(frames),
+        video=Path(video) if video else None,
+    )
 
 
 def _replay_in_browsers(

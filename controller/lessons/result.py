@@ -65,9 +65,14 @@ class LessonResult:
         self.lines.extend(text)
 
     def check(
-        self, label: str, expected: float, got: float, tolerance: float = POSE_TOLERANCE_DEG,
-        unit: str = "°", source: str = "backend",
-    ) -> Check:  # fmt: skip
+        self,
+        label: str,
+        expected: float,
+        got: float,
+        tolerance: float = POSE_TOLERANCE_DEG,
+        unit: str = "°",
+        source: str = "backend",
+    ) -> Check:
         c = Check(label, float(expected), float(got), float(tolerance), unit, source)
         self.checks.append(c)
         return c

@@ -188,11 +188,17 @@ class VirtualBus:
         self.plant: Plant = plant or ProfilePlant({s.id: s.position for s in specs}, start=start)
         self.servos: dict[int, VirtualServo] = {
             s.id: VirtualServo(
-                s.id, ct.model(s.model), self.plant, by_rate[baudrate], start, s.voltage,
-                firmware=s.firmware, status_return_level=s.status_return_level,
+                s.id,
+                ct.model(s.model),
+                self.plant,
+                by_rate[baudrate],
+                start,
+                s.voltage,
+                firmware=s.firmware,
+                status_return_level=s.status_return_level,
             )
             for s in specs
-        }  # fmt: skip
+        }
         self.boot_silence = seconds(boot_silence, "boot_silence")
         self.reply_to_bad_crc = reply_to_bad_crc
         self.stats = Stats()

@@ -185,9 +185,13 @@ class Emulator:
         self.clock: Clock = clock or time.monotonic
         #: The servos' instruction semantics; every access under ``_lock``.
         self.bus = VirtualBus(
-            servos, baudrate=baudrate, plant=plant, start=self.clock(),
-            reply_to_bad_crc=reply_to_bad_crc, boot_silence=boot_silence,
-        )  # fmt: skip
+            servos,
+            baudrate=baudrate,
+            plant=plant,
+            start=self.clock(),
+            reply_to_bad_crc=reply_to_bad_crc,
+            boot_silence=boot_silence,
+        )
         self.adapter_latency = seconds(adapter_latency, "adapter_latency")
         self.wire_timing = wire_timing
         self._bus_free = 0.0  # time.monotonic() when the last byte on the line has gone
@@ -632,9 +636,14 @@ class Emulator:
         return t
 
     def _queue(
-        self, reply: Reply, data: bytes, wall: float, delay: float, duplicate: bool,
+        self,
+        reply: Reply,
+        data: bytes,
+        wall: float,
+        delay: float,
+        duplicate: bool,
         deliver: bool,
-    ) -> None:  # fmt: skip
+    ) -> None:
         """Put one reply on its way: held by the servo (``delay``, unless ``deliver``) or by the
         adapter (``delay`` if ``deliver``, plus the adapter latency)."""
         if duplicate:
@@ -686,9 +695,13 @@ def serve(
     """
     stop = stop or threading.Event()
     with Emulator(
-        servos, baudrate=baudrate, wire_timing=wire_timing, plant=plant,
-        adapter_latency=adapter_latency, boot_silence=boot_silence,
-    ) as emu:  # fmt: skip
+        servos,
+        baudrate=baudrate,
+        wire_timing=wire_timing,
+        plant=plant,
+        adapter_latency=adapter_latency,
+        boot_silence=boot_silence,
+    ) as emu:
         if setup is not None:
             setup(emu)
         with contextlib.suppress(KeyboardInterrupt):

@@ -48,7 +48,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 from controller.dynamixel import control_table as ct
-from controller.dynamixel.control_table import HardwareError, ModelSpec, OperatingMode
+from controller.dynamixel.control_table import HardwareError, ModelSpec, MovingStatus, OperatingMode
 from sim.emulator.protocol2 import ALERT, ErrorCode, Instruction
 from sim.emulator.servo_motion import Limits, Plant
 
@@ -301,11 +301,15 @@ class VirtualServo:
         status = 0
         if v["Operating_Mode"] in _POSITION_MODES:
             if abs(v["Goal_Position"] - present) <= 1:
-                status |= 0x01
-            if vel != 0.0 or not status & 0x01:
-                status |= 0x02
+                status |= MovingStatus.IN_POSITION
+            if vel != 0.0 or not status & MovingStatus.IN_POSITION:
+                status |= MovingStatus.PROFILE_ONGOING
         if v["Profile_Velocity"]:
-            status |= 0x30 if v["Profile_Acceleration"] else 0x10
+            status |= (
+                MovingStatus.PROFILE_TRAPEZOIDAL
+                if v["Profile_Acceleration"]
+                else MovingStatus.PROFILE_RECTANGULAR
+            )
         v["Moving_Status"] = status if v["Torque_Enable"] else 0
         if now is not None:
             v["Realtime_Tick"] = int((now - self.boot_time) * 1000) % 32768
