@@ -186,8 +186,8 @@ def test_an_implausible_reading_is_read_again_not_used():
     with Emulator() as emu, DynamixelBackend(cfg, 0.01, port=emu.port, fast_read=False) as b:
         b.enable_torque()
         before = b.read().position
-        # The tick's block with [control] read = ["position"]: Torque Enable, Present Position.
-        block = bytes((1,)) + (100_000).to_bytes(4, "little", signed=True)
+        # The tick's block with [control] read = ["position"]: Present Position (Indirect Data).
+        block = (100_000).to_bytes(4, "little", signed=True)
         emu.inject_noise(status_packet(1, 0, block))
         after = b.read().position
         assert after == pytest.approx(before, abs=2 * 2 * math.pi / 4096)
@@ -268,11 +268,13 @@ def test_a_servo_that_reboots_mid_run_stops_it_at_the_next_reading(tmp_path, cap
         )
         err = capsys.readouterr().err
         boot = emu.servo(2).boot_time
+        goals_after = [e for e in emu.events("goal", 2) if e.t > boot]
         reads_after = [e for e in emu.events("hw_read", 2) if e.t > boot]
     assert code != 0
     assert re.search(r"servo 2 \(middle\).*torque went off by itself", err), err
-    # The tick's read that saw it, and at most the hold's and the stop's reads after it.
-    assert 1 <= len(reads_after) <= 4, reads_after
+    # Stopped at the first reading after the reboot: at most the goal of the tick whose reading
+    # came just before it reached the servo, and no hold from its zeros.
+    assert reads_after and len(goals_after) <= 1, goals_after
 
 
 # --- turns ------------------------------------------------------------------------------------

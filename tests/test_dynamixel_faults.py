@@ -112,18 +112,22 @@ def test_replies_delayed_past_the_timeout_stop_the_run(emu, tmp_path, capsys):
 
 
 def test_overload_mid_run_stops_with_the_reboot_hint(emu, tmp_path, capsys):
-    at = time.monotonic() + 1.0  # the emulator's clock is the monotonic clock here
+    # The emulator's clock is the monotonic clock here: the fault fires between these two.
+    earliest = time.monotonic() + 1.0
     emu.inject_hardware_error(1, "overload", after=1.0)
+    latest = time.monotonic() + 1.0
     code, err, log = _run(emu, tmp_path, capsys)
     line = _one_line(err)
     assert code != 0
     assert re.search(r"servo 1 \(outer\).*hardware error: overload.*gimbal reboot 1", line), line
-    seen = [e for e in emu.events("hw_read", 1) if e.hardware_error]
-    # The first read of Hardware Error Status after the fault sees it and stops the run (the
-    # backend reads it every 0.05 s of its clock, so within 0.1 s; no wall-clock bound is
-    # asserted, since a loaded machine may run late).
-    after = [e for e in emu.events("hw_read", 1) if e.t >= at + 1e-3]
-    assert seen and after and after[0] is seen[0]
+    reads = emu.events("hw_read", 1)
+    seen = [e for e in reads if e.hardware_error]
+    # The first tick's read after the fault sees it (the Alert bit of its status packet) and
+    # stops the run: no read saw it before it fired, and the first read surely after it did.
+    # No wall-clock bound is asserted, since a loaded machine may run late.
+    after = [e for e in reads if e.t > latest]
+    assert seen and after and after[0].hardware_error
+    assert earliest <= seen[0].t <= after[0].t
     _check_stop(emu, log, seen[0].t)
 
 

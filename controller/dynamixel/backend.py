@@ -182,7 +182,6 @@ def _joint_values(values: Joints, name: str) -> Joints:
 class _Reading(NamedTuple):
     """One servo's part of the tick's Sync Read (raw units)."""
 
-    torque: int
     position: int  # [ticks], the servo's own count
     velocity: int = 0  # [0.229 rev/min]
     effort: int = 0  # Present Load [0.1 %] or Present Current [its unit]
@@ -266,6 +265,7 @@ class DynamixelBackend:
         self.reads_velocity = "velocity" in cfg.read
         self.reads_effort = "effort" in cfg.read
         self._block = self._block_layout()
+        self._block_size = len(self._block)
         self._effort_scale: dict[int, float] = {}  # id -> 1 / full scale, set at connect
         self.bus = Bus(
             port if port is not None else cfg.dynamixel.port,
@@ -306,11 +306,13 @@ class DynamixelBackend:
     # -- layout ----------------------------------------------------------------------------
 
     def _block_layout(self) -> tuple[int, ...]:
-        """The tick's items, byte by byte, as Indirect Address values: Torque Enable, (Present
-        Load/Current), (Present Velocity), Present Position. Its last four bytes are the
-        position, so the order never changes the parse. Hardware errors need no byte: every
-        status packet's Alert bit says one is latched (then it is read by name)."""
-        items = [_REG["Torque_Enable"]]
+        """The tick's items, byte by byte, as Indirect Address values: (Present Load/Current),
+        (Present Velocity), Present Position. Its last four bytes are the position, so the
+        order never changes the parse. No byte more than a plain read of them: a latched
+        hardware error shows in every status packet's Alert bit (then it is read by name), and
+        a reboot (which is also how torque goes off by itself) puts the map back to its
+        defaults, so the block reads all zeros."""
+        items = []
         if self.reads_effort:
             items.append(ct.PRESENT_EFFORT)
         if self.reads_velocity or self.reads_effort:
@@ -639,7 +641,11 @@ class DynamixelBackend:
 
     def read(self) -> JointState:
         """The tick's Sync Read: positions (and velocity, effort) of the three servos, after
-        checking hardware errors, torque and plausibility."""
+        checking hardware errors, reboots and plausibility."""
+        if self._block_size == 4:
+            fast = self._read_positions()
+            if fast is not None:
+                return fast
         state = self._read_state()
         position, velocity, effort = [], [], []
         for (i, sign, k, offset, centre, _, _), j in zip(self._tick_map, self.joints, strict=True):
@@ -657,6 +663,42 @@ class DynamixelBackend:
             return JointState(self._now, p)
         e = (effort[0], effort[1], effort[2]) if effort else None
         return JointState(self._now, p, (velocity[0], velocity[1], velocity[2]), effort=e)
+
+    def _read_positions(self) -> JointState | None:
+        """:meth:`read` for positions alone, the checks inline (the control tick): the reading
+        if every servo's is plausible, not all zeros and no Alert bit is set; else None, and
+        :meth:`_read_state` takes over (reads again, names the fault)."""
+        blocks, alert = self.bus.sync_read(
+            self.ids,
+            self._labels,
+            ct.INDIRECT_DATA_BASE,
+            4,
+            "the tick",
+            fast=self.fast_read,
+            raw=True,
+        )
+        if alert:
+            return None
+        now = time.monotonic()
+        trusted, turns, speed = self._trusted, self._turns, self._max_speed
+        seen = []
+        for i, _, k, offset, centre, _, _ in self._tick_map:
+            b = blocks[i]
+            ticks = int.from_bytes(b, "little", signed=True)
+            last_ticks, last_t = trusted[i]
+            true = ticks + turns[i]
+            if not ticks:
+                return None  # a zero (a reboot?): the careful path decides
+            if abs(true - last_ticks) > speed[i] * (now - last_t) + SLACK_TICKS:
+                self.bus.stats.implausible += 1
+                return None  # refused; the careful path reads again
+            seen.append((i, true, k * (ticks - centre) - offset))
+        for i, true, _ in seen:
+            trusted[i] = (true, now)
+        if now - self._saved_at >= SAVE_TURNS_S:
+            self._save_turns(durable=False)  # on the tick: no fsync (the stop's save has one)
+        # The loop owns time: a reading belongs to the tick it is taken in (as in the sim).
+        return JointState(self._now, (seen[0][2], seen[1][2], seen[2][2]))
 
     def write_goal(self, position: Joints, velocity: Joints | None = None) -> None:
         """Goal Position of the three servos in one Sync Write. ``velocity`` is not sent: with
@@ -803,11 +845,11 @@ class DynamixelBackend:
 
     def _parse(self, b: bytes) -> _Reading:
         position = int.from_bytes(b[-4:], "little", signed=True)
-        if len(b) == 5:
-            return _Reading(b[0], position)
+        if len(b) == 4:
+            return _Reading(position)
         velocity = int.from_bytes(b[-8:-4], "little", signed=True)
-        effort = int.from_bytes(b[1:3], "little", signed=True) if len(b) == 11 else 0
-        return _Reading(b[0], position, velocity, effort)
+        effort = int.from_bytes(b[:2], "little", signed=True) if len(b) == 10 else 0
+        return _Reading(position, velocity, effort)
 
     def _check(self, state: Mapping[int, _Reading]) -> None:
         """A servo that rebooted stops the run, whether it held (torque went off by itself; a
@@ -815,20 +857,22 @@ class DynamixelBackend:
         limp: a reboot puts the Indirect Address map back to its defaults, so the block reads
         all zeros, which is then confirmed by reading the map (one transaction, only then)."""
         for j in self.joints:
-            r = state[j.id]
-            if j.id in self._holding and not r.torque:
-                raise HardwareFaultError(
-                    f"{j.label} on {self.bus.port_name}: torque went off by itself: the servo "
-                    "rebooted (a dip in its supply, a loose cable) and its ring is limp; check "
-                    "the supply and the cable, then run again (its turns are restored from the "
-                    "saved state)"
-                )
-            if r == (0, 0, 0, 0) and self._map_lost(j):
-                raise HardwareFaultError(
-                    f"{j.label} on {self.bus.port_name}: the servo rebooted since connect (a dip "
-                    "in its supply, a loose cable): its settings and its turn count are gone; "
-                    "nothing was trusted from it; run again (connecting restores them)"
-                )
+            if state[j.id] == (0, 0, 0) and self._map_lost(j):
+                self._rebooted(j)
+
+    def _rebooted(self, j: ServoJoint) -> None:
+        if j.id in self._holding:
+            raise HardwareFaultError(
+                f"{j.label} on {self.bus.port_name}: torque went off by itself: the servo "
+                "rebooted (a dip in its supply, a loose cable) and its ring is limp; check "
+                "the supply and the cable, then run again (its turns are restored from the "
+                "saved state)"
+            )
+        raise HardwareFaultError(
+            f"{j.label} on {self.bus.port_name}: the servo rebooted since connect (a dip "
+            "in its supply, a loose cable): its settings and its turn count are gone; "
+            "nothing was trusted from it; run again (connecting restores them)"
+        )
 
     def _map_lost(self, j: ServoJoint) -> bool:
         """Whether the servo's first Indirect Address is no longer the tick block's."""
@@ -950,8 +994,8 @@ class DynamixelBackend:
                 r = state[j.id]
                 last = self._trusted.get(j.id)
                 true = r.position + self._turns[j.id]
-                if last is None or not r.torque:
-                    continue  # rebooted, or never trusted: its reading says nothing of turns
+                if last is None or r == (0, 0, 0):
+                    continue  # never trusted, or maybe rebooted: nothing to hold it to
                 if abs(true - last[0]) > self._max_speed[j.id] * (now - last[1]) + SLACK_TICKS:
                     self.bus.stats.implausible += 1
                     continue
