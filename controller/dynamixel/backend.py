@@ -668,14 +668,8 @@ class DynamixelBackend:
         """:meth:`read` for positions alone, the checks inline (the control tick): the reading
         if every servo's is plausible, not all zeros and no Alert bit is set; else None, and
         :meth:`_read_state` takes over (reads again, names the fault)."""
-        blocks, alert = self.bus.sync_read(
-            self.ids,
-            self._labels,
-            ct.INDIRECT_DATA_BASE,
-            4,
-            "the tick",
-            fast=self.fast_read,
-            raw=True,
+        positions, alert = self.bus.sync_read(
+            self.ids, self._labels, ct.INDIRECT_DATA_BASE, 4, "the tick", fast=self.fast_read
         )
         if alert:
             return None
@@ -683,8 +677,7 @@ class DynamixelBackend:
         trusted, turns, speed = self._trusted, self._turns, self._max_speed
         seen = []
         for i, _, k, offset, centre, _, _ in self._tick_map:
-            b = blocks[i]
-            ticks = int.from_bytes(b, "little", signed=True)
+            ticks = positions[i]
             last_ticks, last_t = trusted[i]
             true = ticks + turns[i]
             if not ticks:
