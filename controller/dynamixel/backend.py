@@ -11,7 +11,7 @@ Usage::
         bus.enable_torque()                  # goal := present position, torque on, watchdog armed
         while ...:
             bus.tick()                       # sleep to the next deadline; the read goes out
-            state = bus.read()               # its replies: position, torque, errors, watchdog
+            state = bus.read()               # its replies, checked (errors, reboots, plausibility)
             bus.write_goal(theta)            # one Sync Write of Goal Position
     # exit: hold (on a fault: where the joints are), then torque per [control] on_exit
 
@@ -32,12 +32,13 @@ What the backend does that bare SDK loops usually do not:
   direction, bit 3 turns torque on at a goal write), Shutdown with at least the factory bits,
   Status Return Level 2 (below it reads go unanswered), Return Delay Time; zero the profile (the
   host plans the motion); map the tick's items into Indirect Data; restore forgotten turns.
-- One Sync Read a tick, of Indirect Data: Torque Enable, (Present Load or Current, Present
-  Velocity), Present Position. So a servo that rebooted (a power glitch: torque off, the
-  indirect map back to its defaults) stops the run at the next tick, named, at no extra
-  transaction; a latched hardware error shows in every status packet's Alert bit, and is then
-  read by name. Before a tick sends anything, a host silence longer than the watchdog time
-  asks whether the watchdog tripped.
+- One Sync Read a tick, of Indirect Data mapped to (Present Load or Current, Present Velocity)
+  Present Position: no byte more than a plain read. A servo that rebooted (a power glitch:
+  torque off, the indirect map back to its defaults) reads all zeros there, which stops the
+  run at the next tick, named, at no extra transaction (the map is read to be sure only then);
+  a latched hardware error shows in every status packet's Alert bit, and is then read by name.
+  Before a tick sends anything, a host silence longer than the watchdog time asks whether the
+  watchdog tripped.
 - Nothing from the wire is trusted: :mod:`controller.dynamixel.bus` matches every reply; here a
   reading that implies a joint moved faster than its servo can (no-load speed at the supply,
   × 1.5) since the last trusted reading is refused and read again; no goal is written farther
