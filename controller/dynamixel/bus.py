@@ -409,7 +409,9 @@ class Bus:
     def _receive(self, port: PortLike, dxl_id: int, length: int, fast: bool = False) -> list[int]:
         """The status packet from ``dxl_id`` whose LEN field is ``length`` (or a refusal: error
         set, no data); strays before it are dropped and counted; ``_AttemptError`` at timeout."""
-        wait_ms = self.packet_timeout_ms(length + 7) + self._sent_ms
+        # packet_timeout_ms(length + 7), inline: this is the control tick's read
+        wait_ms = 2.0 * self.latency_ms + (length + 7) * self._byte_ms + REPLY_MARGIN_MS
+        wait_ms += self._sent_ms
         if fast:  # each servo of the chain adds its Return Delay Time (0.5 ms factory)
             wait_ms += 0.5 * (length - 1) / max(1, self._fast_step)
         deadline = time.monotonic() + wait_ms / 1000.0
@@ -690,12 +692,13 @@ class Bus:
         Read, which tells which servo is missing or corrupt (the next call tries fast again).
         Returns (values, alert): ``alert`` is True when some servo's status had the Alert bit.
         """
-        ids = tuple(ids)
+        if type(ids) is not tuple:
+            ids = tuple(ids)
         sent = False  # the first attempt's instruction went out with begin_sync_read
         if self._inflight is not None and self._inflight == ((address, size, ids), fast):
             self._inflight, sent = None, True
-        attempts = self._attempts(retries)
-        failure = _AttemptError(COMM_RX_TIMEOUT, ids[0])
+        attempts = 1 + (self.retries if retries is None else retries)
+        failure: _AttemptError | None = None
         use_fast = fast
         for attempt in range(attempts):
             port = self._enter()
@@ -719,7 +722,11 @@ class Bus:
             finally:
                 sent = False
                 self._leave()
-        culprit = labels.get(failure.culprit, f"servo {failure.culprit}")
+        assert failure is not None  # attempts >= 1, and each one that returns not failed
+        if failure.culprit == _BROADCAST:  # a Fast Sync Read's reply, not one servo's
+            culprit = "one of " + ", ".join(labels.get(i, f"servo {i}") for i in ids)
+        else:
+            culprit = labels.get(failure.culprit, f"servo {failure.culprit}")
         raise self._fail(culprit, f"a Sync Read of {what}", failure, attempts)
 
     def begin_sync_read(
