@@ -2,10 +2,10 @@
 
 Usage::
 
-    from controller.dynamixel.control_table import MODELS, control_table, ticks_to_rad
+    from controller.dynamixel.control_table import COMMON, MODELS, ticks_to_rad
 
-    spec = MODELS["XL430-W250"]
-    goal = control_table(spec)["Goal_Position"]       # Register(address=116, size=4, ...)
+    COMMON["Goal_Position"]                            # Register(address=116, size=4, ...)
+    MODELS["XM430-W350"].registers["Present_Current"]  # a model's own items too
     ticks_to_rad(3072)                                 # pi/2 [rad]: 2048 ticks is joint angle 0
 
 Sources (ROBOTIS e-Manual; addresses, sizes, access and initial values are copied from these
@@ -73,8 +73,6 @@ __all__ = [
     "R",
     "Register",
     "acceleration_to_ticks_s2",
-    "addresses",
-    "control_table",
     "decode_hardware_error",
     "encode_hardware_error",
     "model",
@@ -648,16 +646,6 @@ def model(name_or_number: str | int) -> ModelSpec:
     except KeyError:
         valid = ", ".join(f"{m.name} ({m.model_number})" for m in MODELS.values())
         raise KeyError(f"expected one of {valid}, got {name_or_number!r}") from None
-
-
-def control_table(spec: ModelSpec | str) -> Mapping[str, Register]:
-    """The control table of a model: name -> :class:`Register`."""
-    return (model(spec) if isinstance(spec, str) else spec).registers
-
-
-def addresses(spec: ModelSpec | str) -> dict[str, tuple[int, int]]:
-    """LeRobot-style ``{"Goal_Position": (116, 4), ...}`` for a model."""
-    return {name: (r.address, r.size) for name, r in control_table(spec).items()}
 
 
 # --- helpers ------------------------------------------------------------------------------------
