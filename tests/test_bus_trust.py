@@ -402,6 +402,20 @@ def test_reboot_saves_the_turns_first_so_the_next_connect_restores_them(tmp_path
             assert math.degrees(b.read().position[0]) == pytest.approx(400, abs=0.1)
 
 
+def test_gimbal_reboot_keeps_the_turns_for_the_next_connect(capsys):
+    cfg = load_config(GIMBAL_TOML)
+    store = TurnStore.for_config(cfg.source)
+    with Emulator(_outer_at_400()) as emu:
+        with DynamixelBackend(cfg, 0.01, port=emu.port):
+            pass
+        store.forget()  # only the command's own save can bring the turn back
+        assert main(["reboot", "1", "--port", emu.port, "--config", str(GIMBAL_TOML)]) == 0
+        assert "restored at the next connect" in capsys.readouterr().out
+        assert emu.value(1, "Present_Position") == _AT_400 % 4096
+        with DynamixelBackend(cfg, 0.01, port=emu.port) as b:
+            assert math.degrees(b.read().position[0]) == pytest.approx(400, abs=0.1)
+
+
 def test_the_turn_store_survives_only_whole_writes(tmp_path):
     store = TurnStore(Path(tmp_path) / "t.json")
     assert store.load() == {}
