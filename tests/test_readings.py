@@ -107,7 +107,7 @@ def test_dynamixel_reads_velocity_and_effort_in_one_sync_read(tmp_path):
             sent = emu.command("state")["stats"]["packets"]
             packets[name] = sent / len(_log(tmp_path / f"{name}.csv")["t"])
     # Velocity and effort come in the same Sync Read as position: no more packets a tick
-    # (one Sync Read, one Sync Write, Hardware Error Status every 50 ms, connect and stop).
+    # (one Sync Read, one Sync Write a tick; connect and stop).
     assert packets["all"] == pytest.approx(packets["position"], rel=0.05)
     # A reading is taken when its Sync Read reaches the emulator, while the log's t is the
     # tick's deadline; on a loaded machine the two drift apart by a few milliseconds, a small
