@@ -138,6 +138,12 @@ def config_with(tmp: Path, changes: dict[str, str]) -> Path:
     return path
 
 
+def run_on_bus(tour: Path, port: str, log: Path, *more: str) -> list[str]:
+    """``gimbal run`` arguments for ``tour`` on the shipped config's servos at ``port``."""
+    cmd = ["run", str(tour), "--config", str(GIMBAL_TOML), "--backend", "dynamixel"]
+    return [*cmd, "--port", port, "--log", str(log), *more]
+
+
 def short_tour(tmp: Path) -> Path:
     path = tmp / "short.toml"
     path.write_text(SHORT_TOUR)

@@ -24,7 +24,7 @@ from controller.dynamixel.turns import TurnStore
 from controller.errors import BusTimeoutError, HardwareFaultError
 from sim.emulator import Emulator, ServoSpec
 from sim.emulator.protocol2 import fast_read_status, status_packet
-from tests.dxl_helpers import GIMBAL_TOML, RecordingEmulator, short_tour
+from tests.dxl_helpers import GIMBAL_TOML, RecordingEmulator, run_on_bus, short_tour
 
 IDS = (1, 2, 3)
 XL430 = ct.model("XL430-W250")
@@ -252,20 +252,7 @@ def test_a_servo_that_reboots_mid_run_stops_it_at_the_next_reading(tmp_path, cap
             emu.power_cycle(2, after=0.5)
 
         threading.Thread(target=glitch, daemon=True).start()
-        code = main(
-            [
-                "run",
-                str(short_tour(tmp_path)),
-                "--config",
-                str(GIMBAL_TOML),
-                "--backend",
-                "dynamixel",
-                "--port",
-                emu.port,
-                "--log",
-                str(tmp_path / "run.csv"),
-            ]
-        )
+        code = main(run_on_bus(short_tour(tmp_path), emu.port, tmp_path / "run.csv"))
         err = capsys.readouterr().err
         boot = emu.servo(2).boot_time
         goals_after = [e for e in emu.events("goal", 2) if e.t > boot]
@@ -311,20 +298,7 @@ def test_a_power_cycle_forgets_turns_and_the_tour_past_the_range_is_refused(tmp_
             assert math.degrees(b.read().position[0]) == pytest.approx(400, abs=0.1)
         emu.power_cycle(1)
         assert emu.value(1, "Present_Position") == _AT_400 % 4096
-        code = main(
-            [
-                "run",
-                str(tour),
-                "--config",
-                str(GIMBAL_TOML),
-                "--backend",
-                "dynamixel",
-                "--port",
-                emu.port,
-                "--log",
-                str(tmp_path / "run.csv"),
-            ]
-        )
+        code = main(run_on_bus(tour, emu.port, tmp_path / "run.csv"))
         err = capsys.readouterr().err
         goals = emu.events("goal")
     assert code != 0

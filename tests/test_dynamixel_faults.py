@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 
 from controller.cli import main
-from tests.dxl_helpers import GIMBAL_TOML, RecordingEmulator, short_tour
+from tests.dxl_helpers import GIMBAL_TOML, RecordingEmulator, run_on_bus, short_tour
 
 IDS = (1, 2, 3)
 #: How far a hold may be from the present position when it arrives [ticks]: the servo may still
@@ -30,22 +30,7 @@ def _run(
     emu: RecordingEmulator, tmp: Path, capsys: pytest.CaptureFixture[str]
 ) -> tuple[int, str, Path]:
     log = tmp / "run.csv"
-    code = main(
-        [
-            "run",
-            str(short_tour(tmp)),
-            "--config",
-            str(GIMBAL_TOML),
-            "--backend",
-            "dynamixel",
-            "--port",
-            emu.port,
-            "--rate",
-            "100",
-            "--log",
-            str(log),
-        ]
-    )
+    code = main(run_on_bus(short_tour(tmp), emu.port, log, "--rate", "100"))
     return code, capsys.readouterr().err, log
 
 

@@ -20,7 +20,7 @@ import pytest
 from controller.config import load_config
 from controller.dynamixel.backend import DynamixelBackend
 from controller.dynamixel.convention_check import Seen, Step, check_conventions
-from tests.dxl_helpers import GIMBAL_TOML, ROOT, short_tour
+from tests.dxl_helpers import GIMBAL_TOML, ROOT, run_on_bus, short_tour
 from tests.emulator_process import EmulatorProcess
 
 #: Bound for one run to end after its signal [s] (a bound on a wait, not a measurement).
@@ -44,18 +44,7 @@ def test_sigterm_at_a_random_moment_ends_with_torque_per_on_exit(seed, second, t
     rng = random.Random(seed)
     with EmulatorProcess(["--adapter-latency", "6"]) as emu:
         proc = _gimbal(
-            [
-                "run",
-                str(short_tour(tmp_path)),
-                "--config",
-                str(GIMBAL_TOML),
-                "--backend",
-                "dynamixel",
-                "--port",
-                emu.port,
-                "--log",
-                str(tmp_path / "run.csv"),
-            ],
+            run_on_bus(short_tour(tmp_path), emu.port, tmp_path / "run.csv"),
             tmp_path,
         )
         try:

@@ -33,7 +33,7 @@ from controller.tour import load_tour
 from sim.emulator.plant import MujocoPlant, servo_specs
 from sim.model import JOINTS
 from sim.mujoco_backend import MujocoBackend
-from tests.dxl_helpers import GIMBAL_TOML, RecordingEmulator
+from tests.dxl_helpers import GIMBAL_TOML, RecordingEmulator, run_on_bus
 
 ROOT = Path(__file__).resolve().parent.parent
 TOURS = ("basic", "composition", "gimbal_lock", "antipodal", "belt_trick")
@@ -386,22 +386,7 @@ def test_ring_turned_by_hand_stops_a_dynamixel_run(
             target=_when_rows, args=(log, 200, lambda: setattr(plant, "push", 1.2)), daemon=True
         )
         pusher.start()
-        code = main(
-            [
-                "run",
-                str(tour),
-                "--config",
-                str(GIMBAL_TOML),
-                "--backend",
-                "dynamixel",
-                "--port",
-                emu.port,
-                "--rate",
-                "100",
-                "--log",
-                str(log),
-            ]
-        )
+        code = main(run_on_bus(tour, emu.port, log, "--rate", "100"))
         pusher.join(timeout=5.0)
     errors = [x for x in capsys.readouterr().err.splitlines() if x.startswith("gimbal run: error")]
     assert plant.push

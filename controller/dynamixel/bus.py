@@ -304,6 +304,8 @@ class Bus:
     def _hold_signals(self) -> None:
         if threading.current_thread() is not threading.main_thread():
             return  # signals reach the main thread only; an embedding caller keeps its own
+        if self._previous:
+            return  # opened again without a close: the handlers to restore are kept already
         for sig in (signal.SIGINT, signal.SIGTERM):
             with contextlib.suppress(ValueError, OSError):
                 self._previous[sig] = signal.signal(sig, self._on_signal)
