@@ -7,20 +7,16 @@ from dynamixel_sdk.protocol2_packet_handler import Protocol2PacketHandler
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from controller.dynamixel.packet import HEADER, crc16, frame, stuff, unstuff
 from sim.emulator.protocol2 import (
-    HEADER,
     CorruptPacket,
     Instruction,
     Packet,
     PacketParser,
-    crc16,
     fast_read_status,
-    frame,
     instruction_packet,
     parse_fast_read,
     status_packet,
-    stuff,
-    unstuff,
 )
 
 H = "FF FF FD 00"

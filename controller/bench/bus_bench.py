@@ -10,7 +10,8 @@ At 1 Mbps and 4 Mbps, three figures side by side:
    Read), as fast as it goes;
 3. the full control loop (``controller.loop.execute`` on :class:`DynamixelBackend`: planning's
    sampling, IK, the Hardware Error Status and watchdog checks, the CSV log), with a period so
-   short that it never sleeps (its late ticks are the point here, not a fault).
+   short that it never sleeps (its late ticks are the point here, not a fault), timed over its
+   ticks as the bare loop is over its cycles (connecting and torque-on are not part of a cycle).
 
 The emulator runs in a process of its own (as servos are hardware of their own: the host's
 loop gets its core to itself) with ``--wire-timing``: an instruction reaches the servos only
@@ -126,11 +127,20 @@ def full_loop(
     )
     with tempfile.TemporaryDirectory() as tmp, backend as b:
         traj = plan(tour, cfg.motion_limits(), cfg.gimbal(), start_joints=b.read().position)
+        # The loop's ticks alone, from the first tick's end to the last one's, as the bare
+        # loop's clock runs only over its cycles: the connect checks and torque-on before the
+        # first tick (~2 % of a run at 4 Mbps) are no part of the cycle.
+        ends: list[float] = []
         with RunLog(Path(tmp) / "bench.csv", {}) as log:
-            start = time.perf_counter()
-            result = execute(traj, b, cfg.gimbal(), log, settle=0.0)
-            wall = time.perf_counter() - start
-    return result.ticks / wall, result.ticks
+            result = execute(
+                traj,
+                b,
+                cfg.gimbal(),
+                log,
+                settle=0.0,
+                on_tick=lambda _: ends.append(time.perf_counter()),
+            )
+    return (len(ends) - 1) / (ends[-1] - ends[0]), result.ticks
 
 
 @contextlib.contextmanager

@@ -180,6 +180,9 @@ def _joint_values(values: Joints, name: str) -> Joints:
     return a, b, c
 
 
+_TICKS_PER_RAD = ct.TICKS_PER_REV / (2.0 * math.pi)
+
+
 class _Reading(NamedTuple):
     """One servo's part of the tick's Sync Read (raw units)."""
 
@@ -702,24 +705,27 @@ class DynamixelBackend:
         a0, a1, a2 = _joint_values(position, "position")
         if velocity is not None:
             _joint_values(velocity, "velocity")
-        goal = {}
-        scale = ct.TICKS_PER_REV / (2.0 * math.pi)
-        trusted, bound, holding = self._trusted, self._goal_bound, self._holding
+        trusted, bound, holding, turns = self._trusted, self._goal_bound, self._holding, self._turns
         now = time.monotonic()
         since_goal = now - self._goal_t
+        goal = {}
         for (i, sign, _, offset, centre, lo, hi), a in zip(
             self._tick_map, (a0, a1, a2), strict=True
         ):
-            tick = round(centre + sign * (a + offset) * scale)
-            tick = lo if tick < lo else hi if tick > hi else tick
-            near = trusted.get(i) if i in holding else None  # limp: the goal moves nothing
-            if near is not None:
+            tick = round(centre + sign * (a + offset) * _TICKS_PER_RAD)
+            if tick < lo:
+                tick = lo
+            elif tick > hi:
+                tick = hi
+            if i in holding and i in trusted:  # limp, a goal moves nothing
                 # The plan moves on in real time: a late tick (a host hiccup) puts its goal
                 # farther ahead, by the time since the last goal or reading, not by more.
+                near, seen = trusted[i]
                 rate, reach = bound[i]
-                allowed = reach + rate * max(now - near[1], since_goal)
-                if abs(tick + (ct.CENTER_TICK - centre) - near[0]) > allowed:
-                    self._refuse_goal(i, tick + ct.CENTER_TICK - centre, near[0], allowed)
+                allowed = reach + rate * (now - seen if now - seen > since_goal else since_goal)
+                true = tick + turns[i]
+                if not -allowed <= true - near <= allowed:
+                    self._refuse_goal(i, true, near, allowed)
             goal[i] = tick
         self.bus.sync_write(*_GOAL_POSITION, goal, "Goal Position")
         self._goal = goal

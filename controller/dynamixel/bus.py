@@ -16,8 +16,8 @@ Usage::
 Nothing from the wire is trusted. The SDK's read helpers check only a reply's id, so a reply that
 comes late (an adapter's latency timer, a USB hub, a VM) would be taken as the answer to the next
 instruction: a Hardware Error Status byte read as Present Position, a write's acknowledgement as a
-position. Here the SDK only moves whole packets (``txPacket``, ``rxPacket``, which checks header
-and CRC); the bus itself matches each reply:
+position. Here the SDK only moves bytes and whole packets (``writePort`` of an instruction packet
+the bus frames itself, ``rxPacket``, which checks header and CRC); the bus matches each reply:
 
 - a reply counts only if it is a status packet (instruction 0x55) from the id expected next (0xFE
   and then each slot's id in request order for a Fast Sync Read) with exactly the length the
@@ -28,11 +28,12 @@ and CRC); the bus itself matches each reply:
 - the packet timeout comes from the adapter's latency timer where Linux shows it (sysfs), else
   from the SDK's assumption of 16 ms: 2 × latency + the packet's bytes on the wire + 2 ms.
 
-Signals never cut a transaction in half: the SDK marks its port busy in ``txPacket`` and clears
-the mark at the end of ``rxPacket``, and a KeyboardInterrupt in between used to leave every later
-instruction unsent (``COMM_PORT_BUSY``: no hold, no torque off). While the port is open, SIGINT
-and SIGTERM that arrive during a transaction are held until it ends, then raised as
-KeyboardInterrupt; :meth:`Bus.reset` also clears the SDK's mark and drains, for the stop path.
+Signals never cut a transaction in half. The SDK marks its port busy in ``txPacket`` and clears
+the mark at the end of ``rxPacket``, so a KeyboardInterrupt in between used to leave every later
+instruction unsent (no hold, no torque off); the bus now frames and writes its instructions
+itself, and still never leaves one half done: while the port is open, SIGINT and SIGTERM that
+arrive during a transaction are held until it ends, then raised as KeyboardInterrupt, and the
+stop path holds them for its whole sequence (:meth:`Bus.shielded`).
 
 The SDK surface used is described by the small Protocols below (``PortLike``, ``PacketLike``,
 bundled in :class:`Sdk`), so a fake could stand in; the tests drive the real SDK over a pty.
@@ -52,6 +53,7 @@ from typing import Any, Protocol
 import dynamixel_sdk as _sdk
 
 from controller.dynamixel.control_table import ModelSpec
+from controller.dynamixel.packet import frame
 from controller.dynamixel.serial_port import latency_timer
 from controller.errors import BusTimeoutError, CommunicationError, GimbalError, HardwareFaultError
 
@@ -70,7 +72,7 @@ __all__ = [
 COMM_SUCCESS = _sdk.COMM_SUCCESS
 COMM_RX_TIMEOUT = _sdk.COMM_RX_TIMEOUT
 COMM_RX_CORRUPT = _sdk.COMM_RX_CORRUPT
-COMM_PORT_BUSY = _sdk.COMM_PORT_BUSY
+COMM_TX_FAIL = _sdk.COMM_TX_FAIL
 #: Status packet error byte: bit 7 is the Alert bit (Hardware Error Status is non-zero).
 ALERT = 0x80
 #: The latency timer assumed where the system does not show it [ms] (the SDK's, Linux's default).
@@ -107,21 +109,20 @@ class PortLike(Protocol):
     """What is used of ``dynamixel_sdk.PortHandler``."""
 
     is_open: bool
-    is_using: bool
 
     def openPort(self) -> bool: ...
     def setBaudRate(self, baudrate: int) -> bool: ...
     def closePort(self) -> None: ...
     def clearPort(self) -> None: ...
     def readPort(self, length: int) -> bytes: ...
+    def writePort(self, packet: bytes) -> int: ...
     def getBytesAvailable(self) -> int: ...
     def setPacketTimeoutMillis(self, msec: float) -> None: ...
 
 
 class PacketLike(Protocol):
-    """What is used of ``dynamixel_sdk.Protocol2PacketHandler``: whole packets only."""
+    """What is used of ``dynamixel_sdk.Protocol2PacketHandler``: whole status packets only."""
 
-    def txPacket(self, port: PortLike, txpacket: list[int]) -> int: ...
     def rxPacket(self, port: PortLike, fast_option: bool) -> tuple[list[int], int]: ...
     def getTxRxResult(self, result: int) -> str: ...
 
@@ -146,19 +147,9 @@ REAL_SDK = Sdk(
 )
 
 
-def _to_bytes(value: int, size: int) -> list[int]:
-    return list((value & ((1 << (8 * size)) - 1)).to_bytes(size, "little"))
-
-
-def _stuffed(params: Sequence[int]) -> list[int]:
-    """Protocol 2.0 byte stuffing: an FD after every FF FF FD (the instruction byte before the
-    parameters is never FF, so no pattern spans it)."""
-    out: list[int] = []
-    for byte in params:
-        out.append(byte)
-        if byte == 0xFD and len(out) >= 3 and out[-3] == 0xFF and out[-2] == 0xFF:
-            out.append(0xFD)
-    return out
+def _le(value: int, size: int) -> bytes:
+    """``value`` as ``size`` little-endian bytes (two's complement for a negative one)."""
+    return (value & ((1 << (8 * size)) - 1)).to_bytes(size, "little")
 
 
 def status_error_text(error: int) -> str:
@@ -233,6 +224,7 @@ class Bus:
         self._byte_ms = 10_000.0 / baudrate  # start, 8 data, stop bits [ms per byte]
         self._sent_ms = 0.0  # the last instruction's time on the line [ms]
         self._fast_step = 1  # bytes of one servo's block in the Fast Sync Read under way
+        self._kept: dict[tuple[int, int, bytes], bytes] = {}  # framed packets sent repeatedly
         # A Sync Read whose instruction has gone out and whose replies are still to be taken:
         # ((address, size, ids), fast), see begin_sync_read.
         self._inflight: tuple[tuple[int, int, tuple[int, ...]], bool] | None = None
@@ -273,6 +265,14 @@ class Bus:
             measured = latency_timer(self.port_name)
             if measured is not None:
                 self.latency_ms, self.latency_source = float(measured), "sysfs"
+        # pyserial waits in select() after each write until the port could take more (its
+        # write timeout None); a packet is far smaller than the kernel's buffer, so the wait only
+        # costs the control tick a system call. Non-blocking, it returns what was written, and
+        # _send writes any rest.
+        serial_port = getattr(port, "ser", None)
+        if serial_port is not None and hasattr(serial_port, "write_timeout"):
+            with contextlib.suppress(*_PORT_ERRORS, ValueError):
+                serial_port.write_timeout = 0
         self._port = port
         self._hold_signals()
 
@@ -288,16 +288,14 @@ class Bus:
                     port.closePort()
 
     def reset(self) -> None:
-        """Make the port usable after an interruption: clear the SDK's busy mark, drop a read in
-        flight, drain the line. Never raises (the stop path calls it first)."""
+        """Make the port usable after an interruption: drop a read in flight, drain the line.
+        Never raises (the stop path calls it first)."""
         self._inflight = None
         port = self._port
         if port is None or self.dead:
             return
-        with self.lock:
-            port.is_using = False
-            with contextlib.suppress(GimbalError, *_PORT_ERRORS):
-                self._drain(port)
+        with self.lock, contextlib.suppress(GimbalError, *_PORT_ERRORS):
+            self._drain(port)
 
     # -- signals ---------------------------------------------------------------------------
 
@@ -390,23 +388,40 @@ class Bus:
 
     # -- packets ---------------------------------------------------------------------------
 
-    def _send(self, port: PortLike, dxl_id: int, inst: int, params: Sequence[int]) -> None:
-        """One instruction packet on the wire (the SDK adds header and CRC; it also flushes
-        what was waiting on the line, stale replies included). Byte stuffing is done here: the
-        SDK's ``txPacket`` computes a stuffed copy and then sends the unstuffed original."""
-        if 0xFD in params:
-            params = _stuffed(params)
-        n = len(params) + 3  # LEN: instruction, parameters, CRC
-        packet = [0] * (n + 7)  # the SDK writes the whole list: exactly header + LEN
-        packet[_ID], packet[_LEN_L], packet[_LEN_H], packet[_INST] = dxl_id, n & 0xFF, n >> 8, inst
-        packet[_PARAM : _PARAM + len(params)] = params
+    def _send(
+        self,
+        port: PortLike,
+        dxl_id: int,
+        inst: int,
+        params: bytes,
+        *,
+        keep: bool = False,
+        flush: bool = True,
+    ) -> None:
+        """One instruction packet on the wire, framed here (header, stuffing, LEN, CRC: the
+        SDK's ``txPacket`` computes a stuffed copy and then sends the unstuffed original), after
+        flushing what was waiting on the line, stale replies included (``flush=False`` for an
+        instruction without reply: the next one that has a reply flushes). ``keep``: the packet
+        is sent again and again (the tick's Sync Read), so it is framed once and kept."""
+        key = (dxl_id, inst, params)
+        packet = self._kept.get(key) if keep else None
+        if packet is None:
+            packet = frame(dxl_id, bytes((inst,)) + params)
+            if keep:
+                if len(self._kept) >= 16:  # a few reads are repeated; anything else is rare
+                    self._kept.clear()
+                self._kept[key] = packet
         # The replies cannot come before the instruction has crossed the line.
         self._sent_ms = len(packet) * self._byte_ms
-        result = self._ph.txPacket(port, packet)
+        if flush:
+            port.clearPort()
+        written = port.writePort(packet)
+        while 0 < written < len(packet):  # a short write (non-blocking port): the rest
+            more = port.writePort(packet[written:])
+            written = written + more if more > 0 else -1
         self.stats.transactions += 1
-        if result != COMM_SUCCESS:
-            port.is_using = False
-            raise _AttemptError(result, dxl_id)
+        if written != len(packet):
+            raise _AttemptError(COMM_TX_FAIL, dxl_id)
 
     def _receive(self, port: PortLike, dxl_id: int, length: int, fast: bool = False) -> list[int]:
         """The status packet from ``dxl_id`` whose LEN field is ``length`` (or a refusal: error
@@ -439,7 +454,6 @@ class Bus:
                 self.stats.corrupt += corrupt
                 return packet
             strays += 1
-        port.is_using = False
         self.stats.corrupt += corrupt
         self.stats.strays += strays
         raise _AttemptError(COMM_RX_CORRUPT if corrupt else COMM_RX_TIMEOUT, dxl_id, strays)
@@ -527,7 +541,7 @@ class Bus:
         """Ping ``dxl_id``: (model number, COMM result, status error)."""
 
         def run(port: PortLike) -> tuple[int, int, int]:
-            self._send(port, dxl_id, _PING, ())
+            self._send(port, dxl_id, _PING, b"")
             p = self._receive(port, dxl_id, 7)
             return p[_PARAM + 1] | p[_PARAM + 2] << 8, COMM_SUCCESS, p[_ERR]
 
@@ -566,7 +580,7 @@ class Bus:
         refusal returns no bytes and its error."""
 
         def run(port: PortLike) -> tuple[bytes, int]:
-            self._send(port, dxl_id, _READ, (*_to_bytes(address, 2), *_to_bytes(size, 2)))
+            self._send(port, dxl_id, _READ, _le(address, 2) + _le(size, 2))
             p = self._receive(port, dxl_id, 4 + size)
             if p[_LEN_L] | p[_LEN_H] << 8 != 4 + size:
                 return b"", p[_ERR]
@@ -589,9 +603,7 @@ class Bus:
         label = label or f"servo {dxl_id}"
 
         def run(port: PortLike) -> int:
-            self._send(
-                port, dxl_id, _WRITE, (*_to_bytes(reg.address, 2), *_to_bytes(value, reg.size))
-            )
+            self._send(port, dxl_id, _WRITE, _le(reg.address, 2) + _le(value, reg.size))
             return self._receive(port, dxl_id, 4)[_ERR]
 
         error = self._transact(
@@ -609,7 +621,7 @@ class Bus:
         label = label or f"servo {dxl_id}"
 
         def run(port: PortLike) -> int:
-            self._send(port, dxl_id, _WRITE, (*_to_bytes(address, 2), *data))
+            self._send(port, dxl_id, _WRITE, _le(address, 2) + bytes(data))
             return self._receive(port, dxl_id, 4)[_ERR]
 
         error = self._transact(f"a write of {what}({address})", label, self._attempts(None), run)
@@ -623,10 +635,7 @@ class Bus:
         reg = spec.registers[item]
 
         def run(port: PortLike) -> None:
-            self._send(
-                port, dxl_id, _WRITE, (*_to_bytes(reg.address, 2), *_to_bytes(value, reg.size))
-            )
-            port.is_using = False
+            self._send(port, dxl_id, _WRITE, _le(reg.address, 2) + _le(value, reg.size))
 
         self._transact(f"a write of {item}({reg.address})", f"servo {dxl_id}", 1, run)
 
@@ -634,7 +643,7 @@ class Bus:
         """Send Reboot (0x08) to ``dxl_id``: (COMM result, status error)."""
 
         def run(port: PortLike) -> tuple[int, int]:
-            self._send(port, dxl_id, _REBOOT, ())
+            self._send(port, dxl_id, _REBOOT, b"")
             return COMM_SUCCESS, self._receive(port, dxl_id, 4)[_ERR]
 
         try:
@@ -649,7 +658,7 @@ class Bus:
         Replies are taken until the line has been quiet for the time 253 replies would take."""
 
         def run(port: PortLike) -> dict[int, tuple[int, int]]:
-            self._send(port, _BROADCAST, _PING, ())
+            self._send(port, _BROADCAST, _PING, b"")
             found: dict[int, tuple[int, int]] = {}
             # Each servo answers after its id's slot (e-Manual: 3 ms per id at most).
             deadline = time.monotonic() + (self.packet_timeout_ms(14 * 253) + 3 * 253) / 1000
@@ -668,7 +677,6 @@ class Bus:
                     found[p[_ID]] = (p[_PARAM + 1] | p[_PARAM + 2] << 8, p[_PARAM + 3])
                 else:
                     self.stats.strays += 1
-            port.is_using = False
             return found
 
         return self._transact("a broadcast ping", "every servo", 1, run)
@@ -755,8 +763,8 @@ class Bus:
     def _send_sync_read(
         self, port: PortLike, ids: Sequence[int], address: int, size: int, fast: bool
     ) -> None:
-        params = (*_to_bytes(address, 2), *_to_bytes(size, 2), *ids)
-        self._send(port, _BROADCAST, _FAST_SYNC_READ if fast else _SYNC_READ, params)
+        params = _le(address, 2) + _le(size, 2) + bytes(ids)
+        self._send(port, _BROADCAST, _FAST_SYNC_READ if fast else _SYNC_READ, params, keep=True)
 
     def _settle(self, port: PortLike) -> None:
         """Take and drop the replies of a read in flight, so the next instruction does not
@@ -796,7 +804,6 @@ class Bus:
                 # Not the slot expected, or a refused one (its data is padding): the plain
                 # read that follows names the servo and what it said.
                 self.stats.strays += p[at + 1] != i
-                port.is_using = False
                 raise _AttemptError(COMM_RX_CORRUPT, i)
             alert |= bool(p[at] & ALERT)
             block = bytes(p[at + 2 : at + 2 + size])
@@ -822,7 +829,6 @@ class Bus:
         for i in ids:
             p = self._receive(port, i, 4 + size)
             if p[_LEN_L] | p[_LEN_H] << 8 != 4 + size:  # a refusal: no data, and no retry helps
-                port.is_using = False
                 raise CommunicationError(
                     f"servo {i} on {self.where}: a Sync Read of {size} bytes at {address} refused "
                     f"with {status_error_text(p[_ERR])}; expected the X-series control table: "
@@ -835,15 +841,16 @@ class Bus:
 
     def sync_write(self, address: int, size: int, values: Mapping[int, int], what: str) -> None:
         """One Sync Write (no reply) of ``size`` bytes at ``address``: id -> value."""
-        params = [*_to_bytes(address, 2), *_to_bytes(size, 2)]
+        params = bytearray(_le(address, 2) + _le(size, 2))
+        mask = (1 << (8 * size)) - 1
         for i, v in values.items():
             params.append(i)
-            params += _to_bytes(v, size)
+            params += (v & mask).to_bytes(size, "little")
         port = self._enter()
         try:
             if self._inflight is not None:
                 self._settle(port)
-            self._send(port, _BROADCAST, _SYNC_WRITE, params)
+            self._send(port, _BROADCAST, _SYNC_WRITE, bytes(params), flush=False)
         except _AttemptError as failed:
             raise CommunicationError(
                 f"Sync Write of {what} on {self.where} failed: "
@@ -852,8 +859,6 @@ class Bus:
         except _PORT_ERRORS as err:
             raise self._vanished(f"a Sync Write of {what}", err) from None
         finally:
-            if self._port is not None:
-                self._port.is_using = False  # no reply: the SDK's busy mark ends here
             self._leave()
 
 

@@ -29,13 +29,12 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from enum import IntEnum
 
-HEADER = b"\xff\xff\xfd\x00"
+from controller.dynamixel.packet import HEADER, MAX_LENGTH, crc16, frame, unstuff
+
 BROADCAST_ID = 0xFE
 MAX_ID = 0xFC
 #: Bytes before the payload: header(4) + ID + LEN_L + LEN_H.
 PREFIX_LEN = 7
-#: Largest LEN the parser accepts; the SDK's buffers are 1024 bytes.
-MAX_LENGTH = 1024
 #: The ERR byte's Alert flag: the device has a hardware error (read Hardware Error Status).
 ALERT = 0x80
 
@@ -71,67 +70,6 @@ class ErrorCode(IntEnum):
     DATA_LENGTH = 0x05
     DATA_LIMIT = 0x06
     ACCESS = 0x07
-
-
-def _crc_table() -> tuple[int, ...]:
-    # MSB-first table for polynomial 0x8005; equals the e-Manual's / SDK's literal table.
-    table = []
-    for i in range(256):
-        crc = i << 8
-        for _ in range(8):
-            crc = ((crc << 1) ^ 0x8005) if crc & 0x8000 else (crc << 1)
-        table.append(crc & 0xFFFF)
-    return tuple(table)
-
-
-CRC_TABLE = _crc_table()
-
-
-def crc16(data: bytes | bytearray | Sequence[int], crc: int = 0) -> int:
-    """CRC-16 (poly 0x8005, init ``crc``) of ``data``, as the e-Manual's ``update_crc``."""
-    for byte in data:
-        crc = ((crc << 8) ^ CRC_TABLE[((crc >> 8) ^ byte) & 0xFF]) & 0xFFFF
-    return crc
-
-
-def stuff(body: bytes) -> bytes:
-    """Insert an ``FD`` after every ``FF FF FD`` in ``body`` (instruction .. parameters)."""
-    out = bytearray()
-    for byte in body:
-        out.append(byte)
-        if byte == 0xFD and len(out) >= 3 and out[-3] == 0xFF and out[-2] == 0xFF:
-            # ``out`` already holds stuffed bytes, so a stuffed FD never starts a new match
-            # (FF FF FD FD: the trailing FD is preceded by FD, not FF FF).
-            out.append(0xFD)
-    return bytes(out)
-
-
-def unstuff(body: bytes) -> bytes:
-    """Remove the ``FD`` that :func:`stuff` inserted after each ``FF FF FD``."""
-    out = bytearray()
-    i = 0
-    n = len(body)
-    while i < n:
-        byte = body[i]
-        out.append(byte)
-        i += 1
-        stuffed = byte == 0xFD and len(out) >= 3 and out[-3] == 0xFF and out[-2] == 0xFF
-        if stuffed and i < n and body[i] == 0xFD:
-            i += 1  # drop the stuffing byte
-    return bytes(out)
-
-
-def frame(packet_id: int, body: bytes, *, stuffed: bool = True) -> bytes:
-    """Wrap ``body`` (INST [ERR] PARAMS) into a full packet with header, LEN and CRC."""
-    if not 0 <= packet_id <= 0xFE or packet_id == 0xFD:
-        raise ValueError(f"expected a packet id 0 ~ 252 or 254, got {packet_id}")
-    payload = stuff(body) if stuffed else body
-    length = len(payload) + 2
-    if length > MAX_LENGTH:
-        raise ValueError(f"expected LEN <= {MAX_LENGTH}, got {length}")
-    head = HEADER + bytes((packet_id, length & 0xFF, length >> 8))
-    crc = crc16(head + payload)
-    return head + payload + bytes((crc & 0xFF, crc >> 8))
 
 
 def instruction_packet(packet_id: int, instruction: int, params: bytes = b"") -> bytes:
