@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import os
 import signal
 import subprocess
 import sys
@@ -147,12 +148,22 @@ def full_loop(
 def emulator(baudrate: int) -> Iterator[str]:
     """``gimbal emulate --wire-timing`` in a process of its own; yields its pty. (In a thread of
     this process it would share the GIL with the SDK's busy-polling reads and the loop: then
-    the bench measures the two fighting over one interpreter, not the host.)"""
+    the bench measures the two fighting over one interpreter, not the host.)
+
+    With two or more cores the emulator gets the last one and this process the others, for as
+    long as the emulator runs: servos are hardware of their own, and left to the scheduler the
+    two busy-waiting processes now and then share a core, which makes a whole run ~1.5x slower
+    (per-run medians of 600 or 1000 µs a cycle at 4 Mbps, either loop, at random)."""
+    cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
+    servo_core = {cpus[-1]} if len(cpus) >= 2 else None
     proc = subprocess.Popen(
         [sys.executable, "-m", "sim.emulator", "--wire-timing", "--baud", str(baudrate)],
         stdout=subprocess.PIPE,
         text=True,
+        preexec_fn=(lambda: os.sched_setaffinity(0, servo_core)) if servo_core else None,
     )
+    if servo_core:
+        os.sched_setaffinity(0, set(cpus[:-1]))
     try:
         assert proc.stdout is not None
         port = proc.stdout.readline().strip()
@@ -160,6 +171,8 @@ def emulator(baudrate: int) -> Iterator[str]:
             raise RuntimeError(f"the emulator did not start (printed {port!r})")
         yield port
     finally:
+        if servo_core:
+            os.sched_setaffinity(0, set(cpus))
         proc.send_signal(signal.SIGINT)  # its clean stop
         try:
             proc.wait(timeout=5)

@@ -431,29 +431,50 @@ class Bus:
         wait_ms += self._sent_ms
         if fast:  # each servo of the chain adds its Return Delay Time (0.5 ms factory)
             wait_ms += 0.5 * (length - 1) / max(1, self._fast_step)
-        deadline = time.monotonic() + wait_ms / 1000.0
+        start = time.monotonic()
+        port.setPacketTimeoutMillis(wait_ms)
+        packet, result = self._ph.rxPacket(port, fast)
+        got = packet[_LEN_L] | packet[_LEN_H] << 8 if result == COMM_SUCCESS else -1
+        if got == length and packet[_ID] == dxl_id:
+            return packet  # the reply, first: the control tick's case
+        return self._receive_past(
+            port, dxl_id, length, fast, start + wait_ms / 1000.0, packet, result
+        )
+
+    def _receive_past(
+        self,
+        port: PortLike,
+        dxl_id: int,
+        length: int,
+        fast: bool,
+        deadline: float,
+        packet: list[int],
+        result: int,
+    ) -> list[int]:
+        """:meth:`_receive` after a first packet that was not plainly the reply: a refusal, a
+        stray or a failure; read on until the reply or the ``deadline`` (monotonic [s])."""
         corrupt = strays = 0
         while True:
+            if result == COMM_SUCCESS:
+                got = packet[_LEN_L] | packet[_LEN_H] << 8
+                # A refusal (error set, no data) answers a unicast request; a Fast Sync Read's
+                # answer is always whole (a refused slot still fills its place).
+                if packet[_ID] == dxl_id and (
+                    got == length or (not fast and got == 4 and length != 4 and packet[_ERR] & 0x7F)
+                ):
+                    self.stats.strays += strays
+                    self.stats.corrupt += corrupt
+                    return packet
+                strays += 1
+            elif result == COMM_RX_CORRUPT:
+                corrupt += 1  # a broken packet (or a part of one); the reply may still come
+            else:
+                break
             left = (deadline - time.monotonic()) * 1000.0
             if left <= 0:
                 break
             port.setPacketTimeoutMillis(left)
             packet, result = self._ph.rxPacket(port, fast)
-            if result != COMM_SUCCESS:
-                if result != COMM_RX_CORRUPT:
-                    break
-                corrupt += 1  # a broken packet (or a part of one); the reply may still come
-                continue
-            got = packet[_LEN_L] | packet[_LEN_H] << 8
-            # A refusal (error set, no data) answers a unicast request; a Fast Sync Read's
-            # answer is always whole (a refused slot still fills its place).
-            if packet[_ID] == dxl_id and (
-                got == length or (not fast and got == 4 and length != 4 and packet[_ERR] & 0x7F)
-            ):
-                self.stats.strays += strays
-                self.stats.corrupt += corrupt
-                return packet
-            strays += 1
         self.stats.corrupt += corrupt
         self.stats.strays += strays
         raise _AttemptError(COMM_RX_CORRUPT if corrupt else COMM_RX_TIMEOUT, dxl_id, strays)
