@@ -32,6 +32,7 @@ from controller.toml_fields import (
     vector,
     wrong,
 )
+from controller.tour import ACCELERATION_RANGE_DEG_S2, VELOCITY_RANGE_DEG_S
 
 __all__ = [
     "DEFAULT_CONFIG",
@@ -69,6 +70,11 @@ HOST_BAUD_RATES = tuple(sorted(b for b in control_table.BAUD_RATES.values() if b
 #: ``[control] max_tracking_error_deg`` unless set [°]: ten times the largest per-joint error
 #: of a shipped tour on the model (0.9°), and far below what a blocked or limp joint reaches.
 DEFAULT_MAX_TRACKING_ERROR_DEG = 10.0
+#: A joint's ``range_deg`` stays within ±256 turns: the X series' multi-turn Goal Position range
+#: (±1 048 575 ticks), so no goal is ever clamped silently.
+MAX_RANGE_DEG = 256 * 360.0
+#: ``offset_deg``: the zero of a joint is within one turn of the servo's centre.
+MAX_OFFSET_DEG = 360.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -163,6 +169,7 @@ def parse_config(data: Mapping[str, Any], source: str = "<string>") -> GimbalCon
     ids = [j.id for j in parsed]
     if len(set(ids)) != 3:
         raise ConfigError(f"{source}: [[joint]]: expected three different servo ids, got {ids}")
+    _check_supply(sim["supply_voltage"], "supply_voltage" in data.get("sim", {}), parsed, source)
     cfg = GimbalConfig(
         source=source,
         name=gimbal["name"],
@@ -198,8 +205,15 @@ class _Key:
     parse: Callable[[Any, str, str], Any]
 
 
-def _greater_than_zero(what: str) -> Callable[[Any, str, str], float]:
-    return lambda value, where, key: _positive(value, where, key, what)
+def _within(lo: float, hi: float, what: str) -> Callable[[Any, str, str], float]:
+    """A check for a number in [lo, hi]; ``what`` names its kind and unit ("a speed [°/s]")."""
+    return lambda value, where, key: _in_range(value, where, key, what, lo, hi)
+
+
+def _in_range(value: Any, where: str, key: str, what: str, lo: float, hi: float) -> float:
+    kind, _, unit = what.partition(" [")
+    expected = f"{kind}, {lo:g} to {hi:g}" + (f" [{unit}" if unit else "")
+    return number(value, where, key, expected, lo=lo, hi=hi)
 
 
 def _rate(value: Any, where: str, key: str) -> float:
@@ -231,18 +245,19 @@ _SECTIONS: Mapping[str, Mapping[str, _Key]] = {
         "on_exit": _Key("release", _on_exit),
         "read": _Key(("position",), lambda value, where, key: _readings(value, where)),
         "max_tracking_error_deg": _Key(
-            float(DEFAULT_MAX_TRACKING_ERROR_DEG), _greater_than_zero("an angle > 0 [°]")
+            float(DEFAULT_MAX_TRACKING_ERROR_DEG), _within(0.01, 360.0, "an angle [°]")
         ),
     },
     "limits": {
-        "max_angular_velocity_deg_s": _Key(120.0, _greater_than_zero("a speed > 0 [°/s]")),
+        "max_angular_velocity_deg_s": _Key(120.0, _within(*VELOCITY_RANGE_DEG_S, "a speed [°/s]")),
         "max_angular_acceleration_deg_s2": _Key(
-            360.0, _greater_than_zero("an acceleration > 0 [°/s²]")
+            360.0, _within(*ACCELERATION_RANGE_DEG_S2, "an acceleration [°/s²]")
         ),
     },
     "dynamixel": {"port": _Key("/dev/ttyUSB0", string), "baudrate": _Key(1_000_000, _baud)},
     "sim": {
-        "supply_voltage": _Key(12.0, _greater_than_zero("a voltage > 0 [V]")),
+        # Within each joint's servo's limits, checked with the joints (parse_config).
+        "supply_voltage": _Key(12.0, _within(0.1, 100.0, "a voltage [V]")),
         "coulomb_friction": _Key(True, boolean),
     },
 }
@@ -271,6 +286,20 @@ def _readings(value: object, where: str) -> tuple[str, ...]:
     if unknown or "position" not in value or len(set(value)) != len(value):
         raise wrong(where, "read", expected, value)
     return tuple(r for r in READINGS if r in value)
+
+
+def _check_supply(volts: float, given: bool, joints: tuple[JointConfig, ...], source: str) -> None:
+    """The sim's supply must be one every joint's servo runs on (its factory voltage limits:
+    outside them a real one reports an Input Voltage Error, and the model's figures mean
+    nothing)."""
+    for j in joints:
+        lo, hi = control_table.model(j.servo).supply_range_v
+        if not lo <= volts <= hi:
+            got = f"{volts:g}" + ("" if given else " (the default; set it for this servo)")
+            raise ConfigError(
+                f"{source}: [sim] key 'supply_voltage': expected a supply the {j.servo} of joint "
+                f"'{j.name}' runs on, {lo:g} to {hi:g} [V], got {got}"
+            )
 
 
 def _positive(value: Any, where: str, key: str, what: str) -> float:
@@ -305,16 +334,24 @@ def _joint(data: Any, n: int, source: str) -> JointConfig:
     lo, hi = vector(t.get("range_deg", [-180, 180]), 2, where, "range_deg", "[min, max] in degrees")
     if not lo < hi:
         raise wrong(where, "range_deg", "[min, max] with min < max", t["range_deg"])
+    if not -MAX_RANGE_DEG <= lo < hi <= MAX_RANGE_DEG:
+        raise wrong(
+            where,
+            "range_deg",
+            f"[min, max] within ±{MAX_RANGE_DEG:g}° (256 turns, the servo's multi-turn range)",
+            t["range_deg"],
+        )
     sign = t.get("sign", 1)
     if isinstance(sign, bool) or not isinstance(sign, int) or sign not in (1, -1):
         raise wrong(where, "sign", "1 or -1 (an integer)", sign)
     no_load = control_table.model(servo).no_load_speed_rad_s
     velocity = math.radians(
-        _positive(
+        _in_range(
             t.get("max_velocity_deg_s", math.degrees(0.5 * no_load)),
             where,
             "max_velocity_deg_s",
-            "a speed > 0 [°/s]",
+            "a speed [°/s]",
+            *VELOCITY_RANGE_DEG_S,
         )
     )
     if velocity >= no_load:
@@ -328,15 +365,25 @@ def _joint(data: Any, n: int, source: str) -> JointConfig:
         range=(math.radians(lo), math.radians(hi)),
         servo=servo,
         id=ident,
-        offset=math.radians(number(t.get("offset_deg", 0.0), where, "offset_deg")),
+        offset=math.radians(
+            _in_range(
+                t.get("offset_deg", 0.0),
+                where,
+                "offset_deg",
+                "an angle [°]",
+                -MAX_OFFSET_DEG,
+                MAX_OFFSET_DEG,
+            )
+        ),
         sign=int(sign),
         max_velocity=velocity,
         max_acceleration=math.radians(
-            _positive(
+            _in_range(
                 t.get("max_acceleration_deg_s2", 720),
                 where,
                 "max_acceleration_deg_s2",
-                "an acceleration > 0 [°/s²]",
+                "an acceleration [°/s²]",
+                *ACCELERATION_RANGE_DEG_S2,
             )
         ),
     )

@@ -257,6 +257,11 @@ def _interp_row(theta: list, dtheta: list, x: float) -> tuple[Joints, Joints]:
     )
 
 
+def _given(override: float | None, default: float) -> float:
+    # Not `override or default`: an override of 0.0 (or a denormal) is a value, not "absent".
+    return default if override is None else override
+
+
 def effective_limits(limits: MotionLimits, tour_limits: TourLimits) -> MotionLimits:
     """The config's limits with a tour's overrides: payload limits replaced, joint limits capped
     (a tour may slow the servos down, never push them past their own limits)."""
@@ -266,9 +271,9 @@ def effective_limits(limits: MotionLimits, tour_limits: TourLimits) -> MotionLim
 
     return replace(
         limits,
-        max_angular_velocity=tour_limits.max_angular_velocity or limits.max_angular_velocity,
-        max_angular_acceleration=(
-            tour_limits.max_angular_acceleration or limits.max_angular_acceleration
+        max_angular_velocity=_given(tour_limits.max_angular_velocity, limits.max_angular_velocity),
+        max_angular_acceleration=_given(
+            tour_limits.max_angular_acceleration, limits.max_angular_acceleration
         ),
         joint_velocity=cap(limits.joint_velocity, tour_limits.max_joint_velocity),
         joint_acceleration=cap(limits.joint_acceleration, tour_limits.max_joint_acceleration),

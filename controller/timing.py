@@ -66,6 +66,8 @@ Array = NDArray[np.float64]
 SMOOTHING_WINDOW = 0.06
 #: Time step of the tabulated law [s]; sampling between table points is a quintic Hermite.
 TABLE_STEP = 1e-3
+#: Most steps in one move's table (h grows for longer moves; 200 000 steps is 1.6 MB an array).
+MAX_TABLE = 200_000
 
 
 class Path(Protocol):
@@ -139,12 +141,15 @@ class Usage:
     def slowed(self, factor: float) -> Usage:
         """The usage of the same motion taking ``factor`` times as long: velocities / factor,
         accelerations / factor²."""
-        f, f2 = factor, factor * factor
+        if not factor > 0:
+            raise ValueError(f"factor: expected > 0, got {factor!r}")
+        f = factor
+        # a / f / f, not a / f²: f² of a tiny factor is 0; this overflows to inf, as it should.
         return Usage(
             self.angular_velocity / f,
-            self.angular_acceleration / f2,
+            self.angular_acceleration / f / f,
             tuple(v / f for v in self.joint_velocity),  # type: ignore[arg-type]
-            tuple(a / f2 for a in self.joint_acceleration),  # type: ignore[arg-type]
+            tuple(a / f / f for a in self.joint_acceleration),  # type: ignore[arg-type]
         )
 
     def worst(self, limits: MotionLimits) -> tuple[float, str]:
@@ -511,7 +516,9 @@ def _smooth(raw: tuple[Array, Array], length: float) -> TimeLaw:
     total = float(t_raw[-1])
     # The smoothing window stretches every move to at least its width, so even a tiny move
     # gets a table of a few hundred steps (and a box of a bounded number of them).
-    h = min(TABLE_STEP, (total + SMOOTHING_WINDOW) / 200)
+    # A slow move's table grows coarser instead of longer: never more than MAX_TABLE steps,
+    # whatever the limits (a crawl at 0.1°/s over 180° is half an hour: 1.8 million 1 ms steps).
+    h = max(min(TABLE_STEP, (total + SMOOTHING_WINDOW) / 200), total / MAX_TABLE)
     width = max(1, round(SMOOTHING_WINDOW / 2 / h))
     t = np.arange(0.0, total + h, h)
     speed = np.interp(t, t_raw, speed_raw, right=0.0)

@@ -56,6 +56,10 @@ planner takes the shorter arc (a waypoint equal to −q of the previous means no
 one arc, so with ``shortest = false`` a relative ``axis_angle``/``rotvec_deg`` turn must be
 under 360°, and no move may be a full turn (q = −q_prev), whose axis is undefined.
 
+Ranges: ``hold`` 0 to 86 400 s (a day), ``duration`` 0.001 to 86 400 s; every angle within
+±3600° (ten turns); ``[limits]`` velocities 0.1 to 10 000 °/s, accelerations 0.1 to 100 000 °/s²;
+at most 1000 waypoints. Outside them a tour is refused, never clamped.
+
 Every error is a :class:`~controller.errors.ConfigError` of one line naming the file, the waypoint
 (1-based) and the key, e.g. ``x.toml: waypoint 3: key 'axis_angle.axis': expected a non-zero
 3-vector, got [0, 0, 0]``. Angles are degrees in the file and radians in the dataclasses.
@@ -117,6 +121,21 @@ _LIMIT_KEYS = {
     "max_joint_acceleration_deg_s2": "max_joint_acceleration",
 }
 _AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
+
+# Physical ranges, checked where the file is read (a tour of nonsense is refused, never
+# clamped or planned): times up to a day, limits from a crawl to far past any servo, angles up
+# to ten turns either way (a demonstrator shows 720°; beyond that only float error grows).
+#: Longest ``hold`` or ``duration`` [s].
+MAX_TIME_S = 86_400.0
+#: Shortest ``duration`` [s]: one tick of the fastest control loop.
+MIN_DURATION_S = 0.001
+#: Largest angle written anywhere in a tour [°].
+MAX_ANGLE_DEG = 3600.0
+#: Most waypoints in one tour: planning takes ~2.5 ms a waypoint, so this plans in seconds.
+MAX_WAYPOINTS = 1000
+#: [limits] ranges [°/s] and [°/s²].
+VELOCITY_RANGE_DEG_S = (0.1, 10_000.0)
+ACCELERATION_RANGE_DEG_S2 = (0.1, 100_000.0)
 # "[-]<axis> <degrees>": a plain decimal, no exponent, no nan/inf (float() would accept those).
 _ELEMENTARY = re.compile(r"\s*(-?)([xyz])\s+([+-]?(?:\d+(?:\.\d*)?|\.\d+))\s*")
 _ELEMENTARY_FORM = '"<axis> <degrees>" with axis x, y, z, -x, -y or -z (e.g. "x 90", "-z 45")'
@@ -214,8 +233,13 @@ def parse_elementary(text: Any, where: str = "elementary rotation") -> NDArray[n
     if match is None:
         raise ConfigError(f"{where}: expected {_ELEMENTARY_FORM}, got {fields.show(text)}")
     sign, axis, deg = match.groups()
+    angle = float(deg)
+    if not abs(angle) <= MAX_ANGLE_DEG:
+        raise ConfigError(
+            f"{where}: expected an angle within ±{MAX_ANGLE_DEG:g}°, got {fields.show(text)}"
+        )
     n = np.array(_AXES[axis]) * (-1.0 if sign else 1.0)  # "-x 90" is the turn "x -90"
-    return quat.from_axis_angle(n, math.radians(float(deg)))
+    return quat.from_axis_angle(n, math.radians(angle))
 
 
 def compose_elementary(
@@ -266,9 +290,10 @@ def _read_orientation(
         )
     written: float | None = None
 
+    angle = f"an angle in degrees, within ±{MAX_ANGLE_DEG:g}"
     if form == "quat":
         q = np.array(fields.vector(value, 4, where, "quat", "a quaternion [w, x, y, z]"))
-        n = float(np.linalg.norm(q))
+        n = _norm(q)
         if n == 0:
             raise fields.error(
                 where, "quat", "a unit quaternion [w, x, y, z]", "the zero quaternion"
@@ -292,17 +317,29 @@ def _read_orientation(
         axis = np.array(
             fields.vector(aa["axis"], 3, where, "axis_angle.axis", "a non-zero 3-vector")
         )
-        if not axis.any():
+        length = _norm(axis)
+        if not length:
             raise fields.error(
                 where, "axis_angle.axis", "a non-zero 3-vector", fields.show(aa["axis"])
             )
-        written = fields.number(aa["deg"], where, "axis_angle.deg", "an angle in degrees")
-        q = quat.from_axis_angle(axis, math.radians(written))
+        written = fields.number(
+            aa["deg"], where, "axis_angle.deg", angle, lo=-MAX_ANGLE_DEG, hi=MAX_ANGLE_DEG
+        )
+        # Scaled first: [1e308, 1e308, 0] and [1e-200, 0, 0] are good axes, though their
+        # squares overflow or vanish.
+        q = quat.from_axis_angle(axis / length, math.radians(written))
     elif form == "rotvec_deg":
         r = np.array(
             fields.vector(value, 3, where, "rotvec_deg", "a rotation vector [x, y, z] in degrees")
         )
-        written = float(np.linalg.norm(r))
+        written = _norm(r)
+        if written > MAX_ANGLE_DEG:
+            raise fields.error(
+                where,
+                "rotvec_deg",
+                f"a rotation vector whose length (the angle) is within {MAX_ANGLE_DEG:g}°",
+                f"{fields.show(value)} (length {written:.6g}°)",
+            )
         q = quat.from_rotvec(np.radians(r))
     elif form == "euler":
         eu = fields.table(value, where, "euler", 'a table { seq = "ZYX", deg = [a, b, c] }')
@@ -324,13 +361,28 @@ def _read_orientation(
                 seq,
             )
         angles = fields.vector(eu["deg"], 3, where, "euler.deg", "3 angles in degrees")
+        if max(abs(a) for a in angles) > MAX_ANGLE_DEG:
+            raise fields.error(
+                where,
+                "euler.deg",
+                f"3 angles in degrees, each within ±{MAX_ANGLE_DEG:g}",
+                fields.show(eu["deg"]),
+            )
         q = quat.from_euler(np.radians(angles), seq)
     else:  # compose
         if not isinstance(value, list) or not value:
             raise fields.wrong(where, "compose", f"a non-empty array of {_ELEMENTARY_FORM}", value)
         # One `frame` names the axes of both the composition and the relative step.
         q = compose_elementary(value, frame, f"{where}: key 'compose'")
+    if not np.isfinite(q).all():  # the checks above should make this impossible; if not, say where
+        raise fields.error(where, form, "an orientation", f"{fields.show(value)} (not finite)")
     return q, form, written
+
+
+def _norm(v: NDArray[np.float64]) -> float:
+    """|v| without overflow or underflow of the squares (scaled by the largest element)."""
+    scale = float(np.abs(v).max())
+    return scale * float(np.linalg.norm(v / scale)) if scale > 0 else 0.0
 
 
 def orientation_from_table(table: Mapping[str, Any], where: str, relative: bool = False) -> Quat:
@@ -388,16 +440,24 @@ def _parse_waypoint(
                     "a full 360° turn (q = -q_prev) about an undefined axis; split it over "
                     "several waypoints or set shortest = true",
                 )
-    hold = fields.number(table.get("hold", 0.0), where, "hold", "a time in seconds >= 0")
-    if hold < 0:
-        raise fields.error(where, "hold", "a time in seconds >= 0", fields.show(table["hold"]))
+    hold = fields.number(
+        table.get("hold", 0.0),
+        where,
+        "hold",
+        f"a time in seconds, 0 to {MAX_TIME_S:g} (a day)",
+        lo=0.0,
+        hi=MAX_TIME_S,
+    )
     duration = None
     if "duration" in table:
-        duration = fields.number(table["duration"], where, "duration", "a time in seconds > 0")
-        if duration <= 0:
-            raise fields.error(
-                where, "duration", "a time in seconds > 0", fields.show(table["duration"])
-            )
+        duration = fields.number(
+            table["duration"],
+            where,
+            "duration",
+            f"a time in seconds, {MIN_DURATION_S:g} to {MAX_TIME_S:g} (a day)",
+            lo=MIN_DURATION_S,
+            hi=MAX_TIME_S,
+        )
     name = fields.string(table["name"], where, "name") if "name" in table else None
     wp = Waypoint(
         index=index,
@@ -417,11 +477,11 @@ def _parse_limits(value: Any, source: str) -> TourLimits:
     limits: dict[str, float] = {}
     for key, field in _LIMIT_KEYS.items():
         if key in table:
-            unit = "degrees per second" + (" squared" if key.endswith("s2") else "")
-            what = f"a number > 0 ({unit})"
-            x = fields.number(table[key], source, f"limits.{key}", what)
-            if x <= 0:
-                raise fields.error(source, f"limits.{key}", what, fields.show(table[key]))
+            squared = key.endswith("s2")
+            lo, hi = ACCELERATION_RANGE_DEG_S2 if squared else VELOCITY_RANGE_DEG_S
+            unit = "°/s²" if squared else "°/s"
+            what = f"a number {lo:g} to {hi:g} [{unit}]"
+            x = fields.number(table[key], source, f"limits.{key}", what, lo=lo, hi=hi)
             limits[field] = math.radians(x)
     return TourLimits(**limits)
 
@@ -454,6 +514,14 @@ def parse_tour(data: Mapping[str, Any], source: str = "<string>") -> Tour:
         raise fields.wrong(source, "waypoint", "an array of [[waypoint]] tables", tables)
     if not tables:
         raise fields.error(source, "waypoint", "at least one [[waypoint]] table", "none")
+    if len(tables) > MAX_WAYPOINTS:
+        raise fields.error(
+            source,
+            "waypoint",
+            f"at most {MAX_WAYPOINTS} [[waypoint]] tables (each takes a few ms to plan; split "
+            "the tour)",
+            f"{len(tables)}",
+        )
     waypoints = []
     q_prev = start
     for i, table in enumerate(tables, start=1):

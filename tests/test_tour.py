@@ -499,7 +499,7 @@ WAYPOINT_ERRORS = [
     ),
     (
         "axis_angle = { axis = [0, 0, 1], deg = true }",
-        r"key 'axis_angle.deg': expected an angle in degrees, got true \(a boolean\)",
+        r"key 'axis_angle.deg': expected an angle in degrees, within ±3600, got true \(a boolean\)",
     ),
     (
         'axis_angle = { axis = [0, "z", 1], deg = 3 }',
@@ -525,12 +525,12 @@ WAYPOINT_ERRORS = [
     ("compose = []", r"key 'compose': expected a non-empty array"),
     (
         "quat = [1, 0, 0, 0]\nhold = true",
-        r"key 'hold': expected a time in seconds >= 0, got true "
+        r"key 'hold': expected a time in seconds, 0 to 86400 \(a day\), got true "
         r"\(a boolean\)",
     ),
     (
         'quat = [1, 0, 0, 0]\nduration = "2"',
-        r"key 'duration': expected a time in seconds > 0, got"
+        r"key 'duration': expected a time in seconds, 0.001 to 86400 \(a day\), got"
         r" \"2\" \(a string\)",
     ),
     ("quat = [1, 0, 0, 0]\nname = 3", r"key 'name': expected a string, got 3 \(an integer\)"),
@@ -550,13 +550,16 @@ WAYPOINT_ERRORS = [
     (
         "axis_angle = { axis = [0, 0, 1], deg = nan }",
         r"key 'axis_angle.deg': expected an angle in "
-        r"degrees, got nan",
+        r"degrees, within ±3600, got nan",
     ),
     ('euler = { seq = "xyz", deg = [0, -inf, 0] }', r"key 'euler.deg': .*element 2 is not finite"),
-    ("quat = [1, 0, 0, 0]\nhold = inf", r"key 'hold': expected a time in seconds >= 0, got inf"),
+    (
+        "quat = [1, 0, 0, 0]\nhold = inf",
+        r"key 'hold': expected a time in seconds, 0 to 86400 \(a day\), got inf",
+    ),
     (
         "quat = [1, 0, 0, 0]\nduration = nan",
-        r"key 'duration': expected a time in seconds > 0, got "
+        r"key 'duration': expected a time in seconds, 0.001 to 86400 \(a day\), got "
         r"nan",
     ),
     # values out of range
@@ -589,12 +592,18 @@ WAYPOINT_ERRORS = [
         r"x, y, z, -x, -y or -z \(e.g. \"x 90\", \"-z 45\"\), got \"x9O\"$",
     ),
     ('compose = ["x 90", 45]', r"key 'compose', item 2: expected \"<axis> <degrees>\".*got 45$"),
-    ("quat = [1, 0, 0, 0]\nhold = -0.5", r"key 'hold': expected a time in seconds >= 0, got -0.5$"),
+    (
+        "quat = [1, 0, 0, 0]\nhold = -0.5",
+        r"key 'hold': expected a time in seconds, 0 to 86400 \(a day\), got -0.5 \(a float\)$",
+    ),
     (
         "quat = [1, 0, 0, 0]\nduration = 0",
-        r"key 'duration': expected a time in seconds > 0, got 0$",
+        r"key 'duration': expected a time in seconds, 0.001 to 86400 \(a day\), got 0 \(an integer\)$",
     ),
-    ("quat = [1, 0, 0, 0]\nduration = -1.0", r"key 'duration': .* > 0, got -1.0$"),
+    (
+        "quat = [1, 0, 0, 0]\nduration = -1.0",
+        r"key 'duration': .* 0.001 to 86400 .*, got -1.0 \(a float\)$",
+    ),
     # frame
     (
         'relative = true\nquat = [1, 0, 0, 0]\nframe = "bdy"',
@@ -681,22 +690,22 @@ TOUR_ERRORS = [
     (
         "[limits]\nmax_joint_velocity_deg_s = 0\n" + GOOD,
         r"key 'limits.max_joint_velocity_deg_s': "
-        r"expected a number > 0 \(degrees per second\), got 0$",
+        r"expected a number 0.1 to 10000 \[°/s\], got 0 \(an integer\)$",
     ),
     (
         "[limits]\nmax_angular_acceleration_deg_s2 = -1\n" + GOOD,
         r"key 'limits.max_angular_"
-        r"acceleration_deg_s2': expected a number > 0 \(degrees per second squared\), got -1$",
+        r"acceleration_deg_s2': expected a number 0.1 to 100000 \[°/s²\], got -1 \(an integer\)$",
     ),
     (
         "[limits]\nmax_angular_velocity_deg_s = true\n" + GOOD,
         r"key 'limits.max_angular_velocity_"
-        r"deg_s': expected a number > 0 \(degrees per second\), got true \(a boolean\)$",
+        r"deg_s': expected a number 0.1 to 10000 \[°/s\], got true \(a boolean\)$",
     ),
     (
         "[limits]\nmax_angular_velocity_deg_s = inf\n" + GOOD,
         r"key 'limits.max_angular_velocity_"
-        r"deg_s': expected a number > 0 \(degrees per second\), got inf$",
+        r"deg_s': expected a number 0.1 to 10000 \[°/s\], got inf \(a float\)$",
     ),
     ("limits = 3\n" + GOOD, r"key 'limits': expected a \[limits\] table, got 3"),
     (

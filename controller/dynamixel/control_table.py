@@ -362,6 +362,15 @@ class ModelSpec:
         """No-load speed at the nominal voltage [rad/s]."""
         return self.no_load_speed_rpm * 2.0 * math.pi / 60.0
 
+    @property
+    def supply_range_v(self) -> tuple[float, float]:
+        """The factory Min/Max Voltage Limit [V]: outside them the servo flags an Input Voltage
+        Error (and shuts down where Shutdown asks it to)."""
+        return (
+            self.defaults["Min_Voltage_Limit"] * VOLTAGE_UNIT_V,
+            self.defaults["Max_Voltage_Limit"] * VOLTAGE_UNIT_V,
+        )
+
 
 # Ranges shared by all five models (e-Manual "Range" column).
 _COMMON_RANGES: dict[str, tuple[int, int]] = {
