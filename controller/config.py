@@ -70,9 +70,9 @@ HOST_BAUD_RATES = tuple(sorted(b for b in control_table.BAUD_RATES.values() if b
 #: ``[control] max_tracking_error_deg`` unless set [°]: ten times the largest per-joint error
 #: of a shipped tour on the model (0.9°), and far below what a blocked or limp joint reaches.
 DEFAULT_MAX_TRACKING_ERROR_DEG = 10.0
-#: A joint's ``range_deg`` stays within ±256 turns: the X series' multi-turn Goal Position range
-#: (±1 048 575 ticks), so no goal is ever clamped silently.
-MAX_RANGE_DEG = 256 * 360.0
+#: A joint's ``range_deg`` (with its offset) stays within the X series' multi-turn Goal Position
+#: range, ±1 048 575 ticks (±256 turns less a tick), so no goal is ever clamped silently.
+MAX_RANGE_DEG = control_table.EXTENDED_POSITION_LIMIT * 360.0 / control_table.TICKS_PER_REV
 #: ``offset_deg``: the zero of a joint is within one turn of the servo's centre.
 MAX_OFFSET_DEG = 360.0
 
@@ -338,7 +338,7 @@ def _joint(data: Any, n: int, source: str) -> JointConfig:
         raise wrong(
             where,
             "range_deg",
-            f"[min, max] within ±{MAX_RANGE_DEG:g}° (256 turns, the servo's multi-turn range)",
+            f"[min, max] within ±{MAX_RANGE_DEG:.1f}° (the servo's multi-turn range)",
             t["range_deg"],
         )
     sign = t.get("sign", 1)
@@ -359,22 +359,27 @@ def _joint(data: Any, n: int, source: str) -> JointConfig:
             f"{where}: key 'max_velocity_deg_s': expected less than the {servo}'s no-load speed "
             f"{math.degrees(no_load):.0f}°/s, got {math.degrees(velocity):g}"
         )
+    offset = _in_range(
+        t.get("offset_deg", 0.0),
+        where,
+        "offset_deg",
+        "an angle [°]",
+        -MAX_OFFSET_DEG,
+        MAX_OFFSET_DEG,
+    )
+    if max(abs(lo + offset), abs(hi + offset)) > MAX_RANGE_DEG:
+        raise ConfigError(
+            f"{where}: keys 'range_deg', 'offset_deg': expected a range that with its offset "
+            f"stays within ±{MAX_RANGE_DEG:.1f}° (the servo's multi-turn range), got "
+            f"[{lo:g}, {hi:g}] with offset {offset:g}"
+        )
     return JointConfig(
         name=string(t.get("name", ("outer", "middle", "inner")[n - 1]), where, "name"),
         axis=_unit(vector(t["axis"], 3, where, "axis", "a 3-vector"), where),
         range=(math.radians(lo), math.radians(hi)),
         servo=servo,
         id=ident,
-        offset=math.radians(
-            _in_range(
-                t.get("offset_deg", 0.0),
-                where,
-                "offset_deg",
-                "an angle [°]",
-                -MAX_OFFSET_DEG,
-                MAX_OFFSET_DEG,
-            )
-        ),
+        offset=math.radians(offset),
         sign=int(sign),
         max_velocity=velocity,
         max_acceleration=math.radians(

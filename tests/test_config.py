@@ -316,7 +316,8 @@ def test_unknown_keys_list_the_valid_ones(tmp_path: Path, old: str, new: str, pa
         (
             "max_angular_velocity_deg_s = 60",
             "max_angular_velocity_deg_s = true",
-            r"\[limits\]: key 'max_angular_velocity_deg_s': expected a speed, 0.1 to 10000 .*got true",
+            r"\[limits\]: key 'max_angular_velocity_deg_s': expected a speed, 0.1 to 10000 "
+            r".*got true",
         ),
         (
             "max_angular_acceleration_deg_s2 = 240",
@@ -466,7 +467,11 @@ def test_joint_rates_must_be_positive(tmp_path: Path, key: str, value: str) -> N
 )
 def test_payload_limits_must_be_positive(tmp_path: Path, key: str) -> None:
     name = key.split(" = ")[0]
-    bad(tmp_path, edited(key, f"{name} = 0"), rf"\[limits\]: key '{name}': expected .*, 0.1 to .*got 0 \(an integer\)")
+    bad(
+        tmp_path,
+        edited(key, f"{name} = 0"),
+        rf"\[limits\]: key '{name}': expected .*, 0.1 to .*got 0 \(an integer\)",
+    )
 
 
 @pytest.mark.parametrize("rate", ["0", "0.5", "-1", "1001", "1e6", "nan", "inf"])

@@ -598,7 +598,8 @@ WAYPOINT_ERRORS = [
     ),
     (
         "quat = [1, 0, 0, 0]\nduration = 0",
-        r"key 'duration': expected a time in seconds, 0.001 to 86400 \(a day\), got 0 \(an integer\)$",
+        r"key 'duration': expected a time in seconds, 0.001 to 86400 \(a day\), "
+        r"got 0 \(an integer\)$",
     ),
     (
         "quat = [1, 0, 0, 0]\nduration = -1.0",
