@@ -17,6 +17,7 @@ __all__ = [
     "GimbalError",
     "HardwareFaultError",
     "LimitError",
+    "OutputError",
     "SimulationError",
     "TrackingError",
     "UnreachableError",
@@ -50,6 +51,10 @@ class BusTimeoutError(CommunicationError):
 
 class HardwareFaultError(GimbalError):
     """A servo reported a hardware error (overload, overheating, voltage, ...)."""
+
+
+class OutputError(GimbalError):
+    """A run's output (log, sidecar, plot, video) cannot be written: names the path and why."""
 
 
 class SimulationError(GimbalError):

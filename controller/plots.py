@@ -12,15 +12,23 @@ machine without a display.
 
 from __future__ import annotations
 
+import io
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
+from controller.errors import OutputError
+from controller.outputs import check_writable, reason, replace_atomically
+
 __all__ = [
+    "PLOT_FORMATS",
     "plot_run",
     "read_log",
 ]
+
+#: The file endings a plot can have (matplotlib picks the format from it).
+PLOT_FORMATS = (".png", ".svg", ".pdf")
 
 
 def read_log(path: str | Path) -> dict[str, np.ndarray]:
@@ -38,8 +46,11 @@ def plot_run(
     title: str | None = None,
     speed_limits_deg_s: Sequence[float] | None = None,
 ) -> Path:
-    """Write a PNG of the run in ``log_path`` (three panels, five with velocity and effort);
-    returns ``out_path``. Dotted lines: the joints' ranges and speed limits where given."""
+    """Write a picture of the run in ``log_path`` (three panels, five with velocity and effort)
+    to ``out_path`` (.png, .svg or .pdf), whole or not at all; returns ``out_path``. Dotted
+    lines: the joints' ranges and speed limits where given. OutputError if it cannot be
+    written (naming the path and the system's reason)."""
+    out = check_writable(out_path, "plot", PLOT_FORMATS)
     import matplotlib
 
     matplotlib.use("Agg")
@@ -98,8 +109,11 @@ def plot_run(
         )
         ax.legend(fontsize=8, loc="upper right")
     axes[-1].set_xlabel("time [s]")
-    out = Path(out_path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
+    buffer = io.BytesIO()
+    fig.savefig(buffer, dpi=110, format=out.suffix[1:].lower())
     plt.close(fig)
+    try:
+        replace_atomically(out, buffer.getvalue())
+    except OSError as err:
+        raise OutputError(f"plot {out}: cannot write it: {reason(err)}") from None
     return out

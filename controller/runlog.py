@@ -6,9 +6,11 @@ Usage::
         log.row((t, *q_plan, *q_achieved, err_deg, ...))    # one tuple, in COLUMNS order
         log.finish("ok", result=result)                     # into the JSON sidecar
 
-Rows are flushed every ``block`` ticks (and on close), so a crash loses at most the last block;
-the JSON sidecar (``runs/basic.csv.json``) is written at the start (tour, config, versions) and
-again at the end with the summary and how the run ended, also when it ends on an error.
+Rows are written every ``block`` ticks (and on close), whole, so a crash loses at most the last
+block and the file never ends in a cut row; the JSON sidecar (``runs/basic.csv.json``) is written
+at the start (tour, config, versions, the writer's pid) and again at the end with the summary and
+how the run ended, also when it ends on an error; each time whole (a temporary file renamed). A
+log is written by one run at a time (see :class:`RunLog`).
 
 Columns (angles of joints in degrees, time in seconds):
 ``t, plan_w..z, achieved_w..z, err_deg`` (achieved = the best measurement the backend has: the
@@ -23,14 +25,21 @@ stall torque), in that order (:data:`EXTRA_COLUMNS`).
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import json
 import math
+import os
 import platform
+import stat
 import time
 from dataclasses import asdict, is_dataclass
 from pathlib import Path
 from types import TracebackType
 from typing import Any, Self
+
+from controller.errors import OutputError
+from controller.outputs import check_writable, reason, replace_atomically, write_all
 
 __all__ = [
     "COLUMNS",
@@ -110,7 +119,18 @@ def _jsonable(value: Any) -> Any:
 
 
 class RunLog:
-    """CSV rows plus a JSON sidecar; see the module docstring."""
+    """CSV rows plus a JSON sidecar; see the module docstring.
+
+    Entering it claims the log (before a run connects): the folder is made and proved writable,
+    the CSV opened and locked (``flock``: a second run on the same log is refused, naming the
+    first; a crashed run's lock goes with its process), so a log that cannot be written is an
+    :class:`~controller.errors.OutputError` before anything moves. What the file held is kept
+    until the run begins (:meth:`begin`, or the first row): a run refused before it (an
+    unreachable tour) leaves the last run's log as it was, and no empty new one. Rows are written
+    in whole blocks; a block that fails (a full disk) is cut back off the file, so the CSV always
+    ends on a whole row, the failure is raised once as OutputError (the loop stops the run as on
+    any fault) and later rows are counted as lost. The sidecar is replaced atomically.
+    """
 
     def __init__(
         self,
@@ -123,6 +143,7 @@ class RunLog:
         self.sidecar = self.path.with_suffix(self.path.suffix + ".json")
         self.meta: dict[str, Any] = {
             "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+            "pid": os.getpid(),
             "versions": versions(),
             **(meta or {}),
         }
@@ -134,17 +155,37 @@ class RunLog:
         self.extra = tuple(e for e in EXTRA_COLUMNS if e in extra)
         self.columns = COLUMNS + tuple(c for e in self.extra for c in EXTRA_COLUMNS[e])
         self._format = _row_format(self.columns)
+        #: Rows on disk (whole blocks written), and rows that could not be written.
         self.rows = 0
-        self._pending = 0
-        self._file: Any = None
+        self.lost = 0
+        #: The write failure that stopped the log, if one did.
+        self.write_error: OutputError | None = None
+        self._rows: list[str] = []
+        self._fd: int | None = None
+        self._regular = True
+        self._size = 0  # bytes of whole rows on disk
+        self._begun = False
+        self._created = False  # the claim made the file: a run that never begins removes it
 
     def __enter__(self) -> Self:
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._file = self.path.open("w", newline="")
-        self._file.write(",".join(self.columns) + "\n")
-        self._file.flush()
-        self._write_sidecar()
+        self._claim()
         return self
+
+    def begin(self) -> None:
+        """Start the log proper: empty the file, write the header and the first sidecar (also
+        done by the first :meth:`row` or :meth:`finish`). OutputError if it cannot be written."""
+        if self._begun or self._fd is None:
+            return
+        header = (",".join(self.columns) + "\n").encode()
+        try:
+            if self._regular:
+                os.ftruncate(self._fd, 0)
+                write_all(self._fd, header)
+        except OSError as err:
+            raise OutputError(f"run log {self.path}: cannot write it: {reason(err)}") from None
+        self._size = len(header)
+        self._begun = True
+        self._write_sidecar()
 
     def __exit__(
         self,
@@ -152,29 +193,123 @@ class RunLog:
         exc: BaseException | None,
         tb: TracebackType | None,
     ) -> None:
-        if self._file is not None:
-            self._file.flush()
-            self._file.close()
-            self._file = None
+        if not self._begun:  # refused before it began: the file stays as it was
+            if self._created:
+                with contextlib.suppress(OSError):
+                    self.path.unlink()
+            self._close()
+            return
+        failure: OutputError | None = None
+        if self._fd is not None:
+            try:
+                self._flush()
+            except OutputError as err:
+                failure = err
+                self.meta["ended"] = {"status": "fault", "error": str(err)}
+            self._close()
         if exc is not None and "ended" not in self.meta:
             self.meta["ended"] = {"status": "error", "error": f"{type(exc).__name__}: {exc}"}
         self.meta["rows"] = self.rows
-        self._write_sidecar()
+        if self.lost:
+            self.meta["lost_rows"] = self.lost
+        try:
+            self._write_sidecar()
+        except OutputError as err:
+            failure = failure or err
+        if failure is not None and exc is None:
+            raise failure  # the run itself went well; its record did not
+
+    def _claim(self) -> None:
+        where = f"run log {self.path}"
+        if self.path.is_dir():
+            raise OutputError(f"{where}: expected a file, got a folder")
+        check_writable(self.path, "run log")  # the folder: made, and a probe file written
+        try:
+            self._created = not self.path.exists()
+            fd = os.open(self.path, os.O_WRONLY | os.O_CREAT, 0o644)
+        except OSError as err:
+            raise OutputError(f"{where}: cannot write it: {reason(err)}") from None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(fd)
+            raise OutputError(
+                f"{where}: another run is writing it ({self._other_run()}); let it end, or give "
+                "this one another --log"
+            ) from None
+        except OSError:
+            pass  # a file system without locks: write unguarded, as any tool would
+        try:
+            self._regular = stat.S_ISREG(os.fstat(fd).st_mode)
+            if not self._regular:  # a device or a pipe (/dev/null, /dev/full): try it now
+                write_all(fd, (",".join(self.columns) + "\n").encode())
+        except OSError as err:
+            os.close(fd)
+            raise OutputError(f"{where}: cannot write it: {reason(err)}") from None
+        self._fd = fd
+
+    def _other_run(self) -> str:
+        """Who holds the log, from its sidecar: "pid 1234, started 2026-12-17T01:02:03"."""
+        try:
+            meta = json.loads(self.sidecar.read_text())
+            return f"pid {int(meta['pid'])}, started {meta['started']}"
+        except (OSError, ValueError, KeyError, TypeError):
+            return "another process"
+
+    def _close(self) -> None:
+        fd, self._fd = self._fd, None
+        if fd is not None:
+            with contextlib.suppress(OSError):
+                os.close(fd)
 
     def row(self, values: tuple[float, ...]) -> None:
         """One tick, in the order of ``columns``."""
+        if self.write_error is not None:
+            self.lost += 1
+            return
+        if not self._begun:
+            self.begin()
         # One %-format per row: 4x cheaper than csv.writer on the control tick, and 12
         # significant digits keep quaternions to 1e-12 (angles to ~1e-10°).
-        self._file.write(self._format % values)
+        self._rows.append(self._format % values)
         self.rows += 1
-        self._pending += 1
-        if self._pending >= self.block:
-            self._file.flush()
-            self._pending = 0
+        if len(self._rows) >= self.block:
+            self._flush()
+
+    def _flush(self) -> None:
+        """Write the rows held, whole; on failure cut the file back to its last whole row."""
+        if not self._rows or self._fd is None or self.write_error is not None:
+            return
+        data = "".join(self._rows).encode()
+        held = len(self._rows)
+        self._rows.clear()
+        try:
+            write_all(self._fd, data)
+        except OSError as err:
+            if self._regular:
+                with contextlib.suppress(OSError):
+                    os.ftruncate(self._fd, self._size)
+            self.rows -= held
+            self.lost += held
+            self.write_error = OutputError(
+                f"run log {self.path}: writing failed after {self.rows} rows: {reason(err)}; "
+                "the run was stopped there"
+            )
+            raise self.write_error from None
+        self._size += len(data)
 
     def finish(self, status: str, **info: Any) -> None:
         """Record how the run ended (``"ok"``, ``"stopped"``, ``"fault"``) and its summary."""
         self.meta["ended"] = {"status": status, **_jsonable(info)}
+        if not self._begun:
+            with contextlib.suppress(OutputError):  # the end is what matters; __exit__ says
+                self.begin()
 
     def _write_sidecar(self) -> None:
-        self.sidecar.write_text(json.dumps(_jsonable(self.meta), indent=2) + "\n")
+        text = json.dumps(_jsonable(self.meta), indent=2) + "\n"
+        try:
+            replace_atomically(self.sidecar, text.encode())
+        except OSError as err:
+            raise OutputError(
+                f"run log {self.path}: cannot write its sidecar {self.sidecar.name}: {reason(err)}"
+            ) from None

@@ -22,7 +22,9 @@ from typing import Any
 from controller.backend import JointState
 from controller.config import DEFAULT_CONFIG, GimbalConfig, load_config
 from controller.loop import RunResult, TrackingGuard, execute, servo_lag
+from controller.outputs import check_writable
 from controller.planner import Trajectory, plan
+from controller.plots import PLOT_FORMATS
 from controller.registry import open_backend
 from controller.runlog import RunLog
 from controller.tour import Tour, load_tour
@@ -95,7 +97,16 @@ def run_tour(
         "backend": backend,
         "rate_hz": rate,
     }
-    with open_backend(backend, cfg, 1.0 / rate, **backend_options) as device, ExitStack() as hooks:
+    # Every output is checked, and the log claimed, before anything connects or moves.
+    if plot is not None:
+        check_writable(plot, "--plot", PLOT_FORMATS)
+    if video is not None:
+        check_writable(video, "--video", (".gif", ".mp4"))
+    with (
+        RunLog(log_path, meta, extra=cfg.extra_readings) as run_log,
+        open_backend(backend, cfg, 1.0 / rate, **backend_options) as device,
+        ExitStack() as hooks,
+    ):
         trajectory = plan(
             the_tour, cfg.motion_limits(), gimbal, start_joints=device.read().position
         )
@@ -110,26 +121,26 @@ def run_tour(
             title=the_tour.name,
         )
         lead = lead_for(cfg, backend, device.supply_voltages)
-        meta["supply_voltages_v"] = device.supply_voltages
-        meta["goal_lead_s"] = lead
-        with RunLog(log_path, meta, extra=cfg.extra_readings) as run_log:
-            try:
-                result = execute(
-                    trajectory,
-                    device,
-                    gimbal,
-                    run_log,
-                    lead,
-                    settle,
-                    progress,
-                    on_tick=on_tick,
-                    tracking=TrackingGuard.from_config(cfg),
-                )
-            finally:
-                # The bus' own account (retries, strays, drains, ...), also of a run that failed.
-                link = getattr(device, "link_stats", None)
-                if link is not None:
-                    run_log.meta["link"] = link
+        run_log.meta["supply_voltages_v"] = device.supply_voltages
+        run_log.meta["goal_lead_s"] = lead
+        run_log.begin()  # planned: the old log gives way to this run's
+        try:
+            result = execute(
+                trajectory,
+                device,
+                gimbal,
+                run_log,
+                lead,
+                settle,
+                progress,
+                on_tick=on_tick,
+                tracking=TrackingGuard.from_config(cfg),
+            )
+        finally:
+            # The bus' own account (retries, strays, drains, ...), also of a run that failed.
+            link = getattr(device, "link_stats", None)
+            if link is not None:
+                run_log.meta["link"] = link
     plot_path = None
     if plot is not None:
         from controller.plots import plot_run

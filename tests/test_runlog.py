@@ -31,11 +31,26 @@ def _sidecar(path: Path) -> dict:
     return json.loads(path.with_suffix(path.suffix + ".json").read_text())
 
 
-def test_runlog_writes_the_header_on_entering(tmp_path: Path) -> None:
+def test_runlog_writes_the_header_when_the_run_begins(tmp_path: Path) -> None:
     path = tmp_path / "sub" / "run.csv"  # the folder does not exist yet
-    with RunLog(path, meta={"tour": "t"}):
+    with RunLog(path, meta={"tour": "t"}) as log:
+        assert path.parent.is_dir()
+        log.begin()
         assert _on_disk(path) == [list(COLUMNS)]
     assert _on_disk(path) == [list(COLUMNS)]
+
+
+def test_a_run_refused_before_it_began_leaves_the_last_log_as_it_was(tmp_path: Path) -> None:
+    path = tmp_path / "run.csv"
+    path.write_text("the last run's rows\n")
+    with pytest.raises(RuntimeError), RunLog(path):
+        raise RuntimeError("unreachable")  # e.g. planning refused the tour
+    assert path.read_text() == "the last run's rows\n"
+    assert not path.with_suffix(".csv.json").exists()
+    fresh = tmp_path / "fresh.csv"
+    with RunLog(fresh):
+        pass
+    assert not fresh.exists()  # no empty log of a run that never began
 
 
 def test_runlog_flushes_every_block_rows(tmp_path: Path) -> None:
@@ -68,6 +83,7 @@ def test_runlog_sidecar_written_at_start_and_at_end(tmp_path: Path) -> None:
     path = tmp_path / "run.csv"
     meta = {"tour": {"source": "basic.toml"}, "config": {"rate_hz": 100}}
     with RunLog(path, meta=meta) as log:
+        log.begin()
         start = _sidecar(path)
         assert start["tour"] == {"source": "basic.toml"}
         assert start["config"] == {"rate_hz": 100}

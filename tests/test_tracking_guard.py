@@ -154,8 +154,8 @@ def test_key_defaults_to_10_degrees(tmp_path: Path) -> None:
     [
         ("0", r"0 \(an integer\)"),
         ("-1.5", r"-1\.5 \(a float\)"),
-        ("nan", "nan"),
-        ("inf", "inf"),
+        ("nan", r"nan \(a float\)"),
+        ("inf", r"inf \(a float\)"),
         ('"10"', r'"10" \(a string\)'),
         ("true", r"true \(a boolean\)"),
     ],
@@ -163,8 +163,8 @@ def test_key_defaults_to_10_degrees(tmp_path: Path) -> None:
 def test_bad_limits_are_one_line_config_errors(tmp_path: Path, value: str, got: str) -> None:
     path = config_with(tmp_path, f"max_tracking_error_deg = {value}")
     expected = (
-        rf"^{re.escape(str(path))}: \[control\]: key 'max_tracking_error_deg': expected an angle "
-        rf"> 0 \[°\], got {got}$"
+        rf"^{re.escape(str(path))}: \[control\]: key 'max_tracking_error_deg': expected an angle, "
+        rf"0.01 to 360 \[°\], got {got}$"
     )
     with pytest.raises(ConfigError, match=expected) as info:
         load_config(path)

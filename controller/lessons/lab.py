@@ -178,8 +178,11 @@ class Lab:
         log_path = self.path(f"{name}.csv")
         meta = {"lesson": name, "config": dataclasses.asdict(cfg), "backend": self.backend}
         self.label(name)
-        device = open_backend(self.backend, cfg, 1.0 / cfg.rate_hz, **self.backend_options)
-        with device, ExitStack() as hooks, RunLog(log_path, meta, extra=cfg.extra_readings) as log:
+        with (
+            RunLog(log_path, meta, extra=cfg.extra_readings) as log,  # claimed before connecting
+            open_backend(self.backend, cfg, 1.0 / cfg.rate_hz, **self.backend_options) as device,
+            ExitStack() as hooks,
+        ):
             on_tick = watch(hooks, device, cfg, web=self.web)
             result = execute(
                 trajectory,
