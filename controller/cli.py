@@ -21,6 +21,7 @@ from collections.abc import Callable, Sequence
 from controller import __version__
 from controller.commands import COMMANDS
 from controller.errors import GimbalError
+from controller.toml_fields import escaped
 
 __all__ = [
     "Handler",
@@ -54,7 +55,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return handler(args)
     except (GimbalError, ValueError) as error:
-        print(f"gimbal {args.command}: error: {error}", file=sys.stderr)
+        # One line whatever the message holds (a path or a value with a newline in it).
+        print(f"gimbal {args.command}: error: {escaped(str(error))}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"gimbal {args.command}: interrupted", file=sys.stderr)

@@ -381,7 +381,8 @@ def time_law(grid: PathGrid, limits: MotionLimits) -> TimeLaw:
     dwn = np.linalg.norm(grid.dw, axis=1)
     v_joint = np.asarray(limits.joint_velocity)
     a_joint = np.asarray(limits.joint_acceleration)
-    with np.errstate(divide="ignore", invalid="ignore"):
+    # A joint that barely moves (dθ/du of 1e-310) divides to inf, or past it: no limit there.
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         vlim = np.minimum(
             limits.max_angular_velocity / wn,
             np.min(v_joint / np.abs(grid.dtheta), axis=1),
@@ -450,7 +451,7 @@ def _acceleration_lines(
         hi_b[:, 1 + j] = np.where(moving, slope, 0.0)
         lo_a[:, 1 + j] = np.where(moving, lower_a, -np.inf)
         lo_b[:, 1 + j] = np.where(moving, slope, 0.0)
-        with np.errstate(divide="ignore"):
+        with np.errstate(divide="ignore", over="ignore"):
             still = np.where(~moving & (np.abs(d2[:, j]) > 0), a / np.abs(d2[:, j]), np.inf)
         xcap = np.minimum(xcap, still)
     # Feasibility: for every pair, lo_i(x) <= hi_k(x)  <=>  (lo_b_i − hi_b_k) x <= hi_a_k − lo_a_i.

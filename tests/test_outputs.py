@@ -21,6 +21,8 @@ import pytest
 from controller.cli import main
 from controller.outputs import replace_atomically
 from controller.runlog import COLUMNS, RunLog
+from tests.dxl_helpers import run_on_bus, short_tour
+from tests.emulator_process import EmulatorProcess
 
 ROOT = Path(__file__).resolve().parent.parent
 BASIC = str(ROOT / "config" / "tours" / "basic.toml")
@@ -188,3 +190,31 @@ def test_a_sidecar_replaced_atomically_keeps_the_old_one_when_writing_fails(tmp_
     monkeypatch.undo()
     assert path.read_text() == '{"ended": "the old, whole"}\n'
     assert [p.name for p in tmp_path.iterdir()] == ["run.csv.json"]
+
+
+def test_a_full_disk_on_the_bus_stops_the_run_with_every_servo_released(tmp_path):
+    """The same fault on the Dynamixel backend (the emulator in its own process, out of the
+    limit's reach): the stop holds and releases torque per on_exit, as for any fault."""
+    log = tmp_path / "run.csv"
+    with EmulatorProcess([]) as emu:
+        proc = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "controller.cli",
+                *run_on_bus(short_tour(tmp_path), emu.port, log),
+            ],
+            capture_output=True,
+            text=True,
+            cwd=ROOT,
+            env={**os.environ, "XDG_STATE_HOME": str(tmp_path)},
+            preexec_fn=lambda: _limited(30_000),  # ~90 of the tour's ~270 rows
+            timeout=120,
+        )
+        servos = emu.command("state")["servos"]
+    assert proc.returncode == 2, proc.stderr
+    assert f"run log {log}: writing failed after " in _one_error_line(proc.stderr)
+    assert {k: s["torque"] for k, s in servos.items()} == {"1": 0, "2": 0, "3": 0}
+    meta = json.loads(log.with_suffix(".csv.json").read_text())
+    assert meta["ended"]["status"] == "fault"
+    assert meta["rows"] == sum(1 for _ in log.open()) - 1
