@@ -734,3 +734,46 @@ def test_closest_approach_to_lock_uses_the_gimbals_own_measure() -> None:
         else:
             expected = abs(math.sin(seg.joints_end[1]))
         assert seg.min_singularity == pytest.approx(expected, abs=1e-12)
+
+
+# --- bounded planning ---------------------------------------------------------------------------
+
+
+def test_the_slowest_limits_plan_a_long_move_in_a_bounded_table():
+    """0.1°/s and 0.1°/s² (the smallest a tour may set) over 100°: a move of ~17 minutes. Its
+    table grows coarser, not longer, and the motion still ends where it should, at rest."""
+    from controller.timing import MAX_TABLE
+
+    cfg = load_config()
+    tour = loads_tour(
+        "[limits]\nmax_angular_velocity_deg_s = 0.1\nmax_angular_acceleration_deg_s2 = 0.1\n"
+        "max_joint_velocity_deg_s = 0.1\nmax_joint_acceleration_deg_s2 = 0.1\n"
+        "[[waypoint]]\naxis_angle = { axis = [0, 0, 1], deg = 100 }\n"
+    )
+    traj = plan(tour, cfg.motion_limits(), cfg.gimbal())
+    (move,) = [s for s in traj.segments if s.kind == "move"]
+    assert 1000.0 < traj.duration < 1100.0  # 100° at 0.1°/s, plus the ramps of 1 s each
+    assert len(move.law.u) < 1.01 * MAX_TABLE  # (the smoothing boxes add their width)
+    end = traj.at(traj.duration)
+    assert geodesic_angle(end.q, tour.waypoints[0].q) < 1e-9
+    assert max(abs(v) for v in end.joint_velocity) < 1e-9
+    peak = max(abs(traj.at(t).joint_velocity[0]) for t in np.linspace(0, traj.duration, 2001))
+    assert peak <= math.radians(0.1) * (1 + 1e-6)
+
+
+def test_a_tiny_tour_limit_is_a_limit_not_an_absent_one():
+    """A limit of 5e-324°/s is 0.0 rad/s (the conversion underflows), and ``x or default`` took
+    that for "not set": the config's limit, silently. Now a zero limit is refused, and any other
+    is kept whatever its size (the tour reader bounds what a file may say)."""
+    from controller.planner import effective_limits
+    from controller.tour import TourLimits
+
+    limits = load_config().motion_limits()
+    assert math.radians(5e-324) == 0.0
+    with pytest.raises(ValueError, match="max_angular_velocity: expected a finite number > 0"):
+        effective_limits(limits, TourLimits(max_angular_velocity=math.radians(5e-324)))
+    tiny = effective_limits(limits, TourLimits(max_angular_velocity=1e-300))
+    assert tiny.max_angular_velocity == 1e-300
+    assert (
+        effective_limits(limits, TourLimits()).max_angular_velocity == limits.max_angular_velocity
+    )

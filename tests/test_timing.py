@@ -280,3 +280,14 @@ def test_motion_limits_rejects_bad_joint_limits(field: str, index: int, bad) -> 
 def test_motion_limits_rejects_wrong_joint_count(field: str) -> None:
     with pytest.raises(ValueError, match="three joint"):
         MotionLimits(**{**GOOD, field: (1.0, 1.0)})
+
+
+def test_usage_of_a_motion_slowed_by_a_tiny_factor_overflows_to_inf_not_zero_division():
+    from controller.timing import Usage
+
+    usage = Usage(0.5, 0.5, (0.5, 0.5, 0.5), (0.5, 0.5, 0.5)).slowed(1e-300)
+    assert math.isclose(usage.angular_velocity, 5e299)
+    assert usage.angular_acceleration == math.inf
+    assert usage.joint_acceleration == (math.inf,) * 3
+    with pytest.raises(ValueError, match="factor: expected > 0"):
+        usage.slowed(0.0)
