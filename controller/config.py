@@ -311,10 +311,11 @@ def _positive(value: Any, where: str, key: str, what: str) -> float:
 
 def _unit(axis: tuple[float, ...], where: str) -> tuple[float, float, float]:
     """A joint axis scaled to unit length (as tours accept any non-zero axis)."""
-    length = math.sqrt(sum(c * c for c in axis))
-    if length == 0:
+    scale = max(abs(c) for c in axis)  # first: the squares of [1e200, 0, 0] overflow
+    if scale == 0:
         raise ConfigError(f"{where}: key 'axis': expected a non-zero 3-vector, got [0, 0, 0]")
-    x, y, z = (c / length for c in axis)
+    length = math.sqrt(sum((c / scale) ** 2 for c in axis))
+    x, y, z = (c / scale / length for c in axis)
     return (x, y, z)
 
 

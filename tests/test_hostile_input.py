@@ -325,3 +325,10 @@ def test_the_default_supply_for_a_5_volt_servo_is_refused_with_the_fix(tmp_path)
     text = DEFAULT_CONFIG.read_text().replace('servo = "XL430-W250"', 'servo = "XL330-M288"')
     text = text.replace("supply_voltage = 12.0", "")
     _refused(tmp_path, text, "got 12 (the default; set it for this servo)", name="gimbal.toml")
+
+
+@pytest.mark.parametrize("axis", ["[0, 0, 1e308]", "[0, 0, 1e-200]"])
+def test_a_joint_axis_of_any_length_is_made_unit_without_overflow(tmp_path, axis):
+    path = tmp_path / "gimbal.toml"
+    path.write_text(_config(DEFAULT_CONFIG.read_text(), "axis = [0, 0, 1]", f"axis = {axis}"))
+    assert load_config(path).joints[0].axis == (0.0, 0.0, 1.0)
