@@ -172,3 +172,18 @@ def test_cli_unknown_lesson_is_one_line_listing_the_lessons(
 def test_get_lesson_unknown_raises_config_error() -> None:
     with pytest.raises(ValueError, match=r"expected one of algebra, .*got 'nope'"):
         get_lesson("nope")
+
+
+def test_a_lesson_by_its_number_in_the_list() -> None:
+    names = list(LESSONS)
+    assert [get_lesson(str(i)).name for i in range(1, len(names) + 1)] == names
+    with pytest.raises(ValueError, match=rf"expected a number 1 to {len(names)} or a name"):
+        get_lesson(str(len(names) + 1))
+
+
+def test_a_mistyped_lesson_name_gets_the_closest_one() -> None:
+    with pytest.raises(ValueError, match=r"did you mean 'double-cover'\?"):
+        get_lesson("doble-cover")
+    with pytest.raises(ValueError) as info:
+        get_lesson("xyzzy")
+    assert "did you mean" not in str(info.value)

@@ -77,7 +77,7 @@ def handle(args: argparse.Namespace) -> int:
         width = max(len(n) for n in LESSONS)
         for i, lesson in enumerate(LESSONS.values(), start=1):
             print(f"{i:2d}. {lesson.name:{width}s}  {lesson.title}  [{lesson.topic}]")
-        print("run one: gimbal lesson NAME [--out DIR]")
+        print("run one: gimbal lesson NAME or NUMBER [--out DIR]")
         return 0
     lesson = get_lesson(args.name)
     from sim.render import choose_gl

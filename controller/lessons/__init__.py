@@ -14,6 +14,8 @@ each lesson is a plain function of a :class:`~controller.lessons.lab.Lab` return
 
 from __future__ import annotations
 
+import difflib
+
 from controller.errors import ConfigError
 from controller.lessons import basics, groups, interpolation, lock
 from controller.lessons.result import Check, Lesson, LessonResult
@@ -104,11 +106,22 @@ LESSONS: dict[str, Lesson] = {
 
 
 def get_lesson(name: str) -> Lesson:
-    """The lesson called ``name``; ``ConfigError`` listing the valid names otherwise."""
+    """The lesson called ``name``, or numbered so in the list (``"8"``, 1-based, as ``gimbal
+    lesson`` shows it); ``ConfigError`` with the closest name and the valid ones otherwise."""
+    if name.strip().isdigit():
+        number = int(name)
+        if 1 <= number <= len(LESSONS):
+            return list(LESSONS.values())[number - 1]
+        raise ConfigError(
+            f"lesson: expected a number 1 to {len(LESSONS)} or a name, got {number} "
+            "(`gimbal lesson` lists them)"
+        )
     try:
         return LESSONS[name]
     except KeyError:
+        close = difflib.get_close_matches(name, list(LESSONS), n=1, cutoff=0.5)
+        hint = f"did you mean '{close[0]}'? " if close else ""
         raise ConfigError(
-            f"lesson: expected one of {', '.join(LESSONS)}, got {name!r} "
-            "(`gimbal lesson` lists them)"
+            f"lesson: {hint}expected one of {', '.join(LESSONS)} (or its number), got "
+            f"{name!r} (`gimbal lesson` lists them)"
         ) from None
