@@ -49,7 +49,17 @@ Array = NDArray[np.float64]
 Quat = tuple[float, float, float, float]
 Joints = tuple[float, float, float]
 
-__all__ = ["MotionLimits", "Sample", "Segment", "SlerpPath", "Tick", "Trajectory", "plan"]
+__all__ = [
+    "JointPath",
+    "MotionLimits",
+    "Sample",
+    "Segment",
+    "SlerpPath",
+    "Tick",
+    "Trajectory",
+    "joint_grid",
+    "plan",
+]
 
 # Moves shorter than this [rad] are no motion (a waypoint given as −q of the previous one, or
 # the same pose written again with fewer digits): far below a servo tick (1.5e-3 rad).
@@ -92,6 +102,71 @@ class SlerpPath:
 
     def rate_derivative(self, u: ArrayLike) -> Array:
         return np.zeros((*np.shape(u), 3))
+
+
+class JointPath:
+    """A joint-space move θ(u) = θ_a + u d, u in [0, length], d the unit direction of θ_b − θ_a:
+    every joint turns in proportion (the shortest line in joint space), and the orientation is
+    whatever the gimbal makes of it, q(u) = FK(θ(u)). It passes gimbal lock and reaches poses
+    whose SLERP geodesic leaves a joint's range; the joints never leave theirs (a line between
+    two points of a box stays in it)."""
+
+    def __init__(self, start: ArrayLike, end: ArrayLike, gimbal: Gimbal) -> None:
+        self.start_joints = np.asarray(start, dtype=np.float64)
+        self.end_joints = np.asarray(end, dtype=np.float64)
+        delta = self.end_joints - self.start_joints
+        self.length = float(np.linalg.norm(delta))
+        self.direction = delta / self.length if self.length > 0 else np.zeros(3)
+        self.gimbal = gimbal
+        self._start_t = tuple(self.start_joints.tolist())
+        self._direction_t = tuple(self.direction.tolist())
+
+    def joints(self, u: ArrayLike) -> Array:
+        uu = np.asarray(u, dtype=np.float64)
+        return self.start_joints + uu[..., None] * self.direction
+
+    def joints_one(self, u: float) -> Joints:
+        (a, b, c), (da, db, dc) = self._start_t, self._direction_t
+        return (a + u * da, b + u * db, c + u * dc)
+
+    def orientation(self, u: ArrayLike) -> Array:
+        return self.gimbal.forward(self.joints(u))
+
+    def orientation_one(self, u: float) -> Quat:
+        return self.gimbal.forward_one(self.joints_one(u))
+
+    def rate(self, u: ArrayLike) -> Array:
+        """World angular velocity per unit u: J(θ(u)) d."""
+        return self.gimbal.jacobian(self.joints(u)) @ self.direction
+
+    def rate_one(self, u: float) -> tuple[float, float, float]:
+        x, y, z = (float(v) for v in self.rate(u))
+        return (x, y, z)
+
+    def rate_derivative(self, u: ArrayLike) -> Array:
+        """d/du of :meth:`rate`, by a central difference (J is smooth in θ)."""
+        h = 1e-6
+        uu = np.asarray(u, dtype=np.float64)
+        return (self.rate(uu + h) - self.rate(uu - h)) / (2 * h)
+
+
+def joint_grid(path: JointPath, gimbal: Gimbal, resolution: float = 0.01) -> PathGrid:
+    """:class:`PathGrid` of a joint-space move: its joints exactly (no IK), for the time law."""
+    n = int(min(max(64, math.ceil(path.length / resolution) + 1), 20_000))
+    u = np.linspace(0.0, path.length, n)
+    theta = path.joints(u)
+    dtheta = np.broadcast_to(path.direction, theta.shape).copy()
+    measure = np.asarray(gimbal.singularity_measure(theta), dtype=np.float64)
+    return PathGrid(
+        u,
+        gimbal.forward(theta),
+        path.rate(u),
+        path.rate_derivative(u),
+        theta,
+        dtheta,
+        np.zeros_like(theta),
+        measure,
+    )
 
 
 @dataclass(frozen=True)
@@ -203,6 +278,12 @@ class Trajectory:
             return Tick(seg.q_end, (0.0, 0.0, 0.0), seg.joints_end, (0.0, 0.0, 0.0), i)
         u, ud, _ = seg.law.at(t - seg.t0)
         path = seg.path
+        if isinstance(path, JointPath):  # the joints are the plan; the orientation follows
+            joints = path.joints_one(u)
+            q, w = path.orientation_one(u), path.rate_one(u)
+            d = path._direction_t
+            omega = (w[0] * ud, w[1] * ud, w[2] * ud)
+            return Tick(q, omega, joints, (d[0] * ud, d[1] * ud, d[2] * ud), i)
         if hasattr(path, "orientation_one"):
             q = path.orientation_one(u)
             w = path.rate_one(u)
@@ -236,6 +317,11 @@ class Trajectory:
             u, ud, _ = seg.law.sample(tt[mask] - seg.t0)
             qs = seg.path.orientation(u)
             w = seg.path.rate(u)
+            if isinstance(seg.path, JointPath):
+                q[mask], omega[mask] = qs, w * ud[:, None]
+                joints[mask] = seg.path.joints(u)
+                rates[mask] = seg.path.direction * ud[:, None]
+                continue
             near = np.stack([np.interp(u, seg.grid.u, seg.grid.theta[:, j]) for j in range(3)], 1)
             d1 = np.stack([np.interp(u, seg.grid.u, seg.grid.dtheta[:, j]) for j in range(3)], 1)
             q[mask] = qs
@@ -382,9 +468,16 @@ def _plan_slerp(
     q_prev: Quat = start_q
     for wp in tour.waypoints:
         where = _where(tour, wp.index, wp.name)
+        if wp.joints is not None:
+            q_prev, theta, t = _joint_move(segments, t, wp, limits, gimbal, theta, where)
+            continue
+        assert wp.q is not None  # an orientation waypoint
         path = SlerpPath.between(q_prev, wp.q, wp.shortest)
         if path.length > _NO_MOTION:
-            path, grid = _choose_half_turn(path, q_prev, wp, gimbal, theta, where)
+            try:
+                path, grid = _choose_half_turn(path, q_prev, wp, gimbal, theta, where)
+            except UnreachableError as err:
+                raise UnreachableError(f"{err}{_joint_space_hint(wp.q, gimbal, theta)}") from None
             law = _timed(grid, limits, where)
             law = _with_duration(law, grid, limits, wp.duration, where)
             theta = grid.theta[-1]
@@ -416,6 +509,66 @@ def _plan_slerp(
             )
             t += wp.hold
     return segments
+
+
+def _joint_space_hint(q: Quat, gimbal: Gimbal, near: Array) -> str:
+    """The joint-space move that reaches ``q`` when its SLERP cannot, as a tour line."""
+    try:
+        joints = gimbal.inverse(q, near=near)
+    except (UnreachableError, ValueError):
+        return ""
+    deg = ", ".join(f"{math.degrees(a):.1f}".replace("-0.0", "0.0") for a in joints)
+    return f"; or move there joint by joint: joints_deg = [{deg}]"
+
+
+def _joint_move(
+    segments: list[Segment],
+    t: float,
+    wp: Any,
+    limits: MotionLimits,
+    gimbal: Gimbal,
+    theta: Array,
+    where: str,
+) -> tuple[Quat, Array, float]:
+    """Append waypoint ``wp``'s joint-space move (and hold) to ``segments`` from ``theta`` at
+    time ``t``; returns (orientation, joints, time) at its end."""
+    target = np.asarray(wp.joints, dtype=np.float64)
+    names = ("outer", "middle", "inner")
+    for j, ((lo, hi), a) in enumerate(zip(gimbal.limits, target, strict=True)):
+        if not lo <= a <= hi:
+            raise UnreachableError(
+                f"{where}: key 'joints_deg': joint {j + 1} ({names[j]}) at "
+                f"{math.degrees(a):.1f}° is outside its range [{math.degrees(lo):.4g}°, "
+                f"{math.degrees(hi):.4g}°]"
+            )
+    q_end: Quat = tuple(gimbal.forward(target).tolist())  # type: ignore[assignment]
+    path = JointPath(theta, target, gimbal)
+    if path.length > _NO_MOTION:
+        grid = joint_grid(path, gimbal)
+        law = _with_duration(_timed(grid, limits, where), grid, limits, wp.duration, where)
+        segments.append(
+            Segment(
+                "move",
+                t,
+                t + law.duration,
+                (wp.index,),
+                wp.name,
+                q_end,
+                tuple(target.tolist()),  # type: ignore[arg-type]
+                path,
+                law,
+                grid,
+                law.usage or usage_of(law, grid, limits),
+            )
+        )
+        t += law.duration
+    elif wp.duration:
+        segments.append(_hold(t, wp.duration, wp.index, wp.name, q_end, target, gimbal))
+        t += wp.duration
+    if wp.hold > 0:
+        segments.append(_hold(t, wp.hold, wp.index, wp.name, q_end, target, gimbal))
+        t += wp.hold
+    return q_end, target, t
 
 
 def _end_q(segments: list[Segment], fallback: Quat) -> Quat:

@@ -358,14 +358,19 @@ def _check_continuous(
         if max(over) > 0:
             j = int(np.argmax(over))
             needed = float(free[j])
-    span = ""
     if limits is not None:
         lo, hi = limits[j]
+        # The end it runs into is the one it was nearest to before the jump (the IK's other
+        # branch, or a whole turn, lands elsewhere in the range: no use naming that angle).
+        end = hi if abs(float(previous[j]) - hi) <= abs(float(previous[j]) - lo) else lo
+        past = f"past the {math.degrees(end):+.4g}° end of its range"
         span = f" [{math.degrees(lo):.4g}°, {math.degrees(hi):.4g}°]"
+    else:
+        past, span = f"to {math.degrees(needed):.1f}°", ""
     raise UnreachableError(
-        f"the move takes joint {j + 1} ({names[j]}) past its range{span} {where} (it would "
-        f"need {math.degrees(needed):.1f}°); choose a target the other way round, or widen the "
-        "joint's range in the config"
+        f"the move (a SLERP, the shortest turn) would take joint {j + 1} ({names[j]}) {past}"
+        f"{span} {where}; choose a target the other way round, go through a via-pose, or widen "
+        "the joint's range in the config"
     )
 
 

@@ -110,7 +110,18 @@ EULER_SEQUENCES = (
     *("XYX", "XZX", "YXY", "YZY", "ZXZ", "ZYZ"),  # proper Euler: first axis = last
 )
 
-_WAYPOINT_KEYS = (*FORMS, "relative", "frame", "hold", "duration", "name", "shortest")
+_WAYPOINT_KEYS = (
+    *FORMS,
+    "joints_deg",
+    "relative",
+    "frame",
+    "hold",
+    "duration",
+    "name",
+    "shortest",
+)
+#: The keys a joint-space waypoint (``joints_deg``) may have.
+_JOINT_WAYPOINT_KEYS = ("joints_deg", "hold", "duration", "name")
 _START_KEYS = (*FORMS, "frame")
 _TOP_KEYS = ("name", "description", "interpolation", "start", "limits", "waypoint")
 # TOML key -> TourLimits field; all in degrees in the file, radians in the dataclass.
@@ -178,15 +189,19 @@ class Waypoint:
         Optional label.
     rotation : tuple of 4 floats or None
         For ``relative`` waypoints the rotation r as written (q = r q_prev or q_prev r); else None.
+    joints : tuple of 3 floats or None
+        For a joint-space waypoint (``joints_deg``) the joint angles [rad], outer to inner; its
+        ``q`` is then None: the orientation is the gimbal's FK of them, for the planner to know.
     """
 
     index: int
-    q: Quat
+    q: Quat | None
     hold: float = 0.0
     duration: float | None = None
     shortest: bool = True
     name: str | None = None
     rotation: Quat | None = None
+    joints: tuple[float, float, float] | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -400,14 +415,83 @@ def orientation_from_table(table: Mapping[str, Any], where: str, relative: bool 
 # --------------------------------------------------------------------------------------------
 
 
+def _times(table: Mapping[str, Any], where: str) -> tuple[float, float | None]:
+    """A waypoint's ``hold`` and ``duration`` [s] (None: as fast as the limits allow)."""
+    hold = fields.number(
+        table.get("hold", 0.0),
+        where,
+        "hold",
+        f"a time in seconds, 0 to {MAX_TIME_S:g} (a day)",
+        lo=0.0,
+        hi=MAX_TIME_S,
+    )
+    duration = None
+    if "duration" in table:
+        duration = fields.number(
+            table["duration"],
+            where,
+            "duration",
+            f"a time in seconds, {MIN_DURATION_S:g} to {MAX_TIME_S:g} (a day)",
+            lo=MIN_DURATION_S,
+            hi=MAX_TIME_S,
+        )
+    return hold, duration
+
+
+def _joint_waypoint(table: Mapping[str, Any], index: int, where: str) -> Waypoint:
+    """``joints_deg = [outer, middle, inner]``: a move interpolated per joint, not a SLERP."""
+    for key in table:
+        if key not in _JOINT_WAYPOINT_KEYS:
+            raise fields.error(
+                where,
+                key,
+                "only " + ", ".join(_JOINT_WAYPOINT_KEYS[1:]) + " beside joints_deg (a "
+                "joint-space waypoint names the joints, not an orientation)",
+                f"{key} = {fields.show(table[key])}",
+            )
+    what = "3 joint angles [outer, middle, inner] in degrees"
+    angles = fields.vector(table["joints_deg"], 3, where, "joints_deg", what)
+    if max(abs(a) for a in angles) > MAX_ANGLE_DEG:
+        raise fields.error(
+            where,
+            "joints_deg",
+            f"{what}, each within ±{MAX_ANGLE_DEG:g}",
+            fields.show(table["joints_deg"]),
+        )
+    hold, duration = _times(table, where)
+    name = fields.string(table["name"], where, "name") if "name" in table else None
+    a, b, c = (math.radians(x) for x in angles)
+    return Waypoint(index, None, hold, duration, True, name, None, (a, b, c))
+
+
 def _parse_waypoint(
-    table: Any, index: int, source: str, q_prev: NDArray[np.float64], prev_known: bool
-) -> tuple[Waypoint, NDArray[np.float64]]:
+    table: Any, index: int, source: str, q_prev: NDArray[np.float64] | None, prev_known: bool
+) -> tuple[Waypoint, NDArray[np.float64] | None]:
     where = f"{source}: waypoint {index}"
     if not isinstance(table, Mapping):
         raise fields.wrong(where, "waypoint", "a [[waypoint]] table", table)
     fields.check_keys(table, _WAYPOINT_KEYS, where)
+    if "joints_deg" in table:
+        return _joint_waypoint(table, index, where), None
+    if not any(k in table for k in FORMS):
+        raise ConfigError(
+            f"{where}: expected exactly one orientation key ({', '.join(FORMS)}) or joints_deg "
+            "(a joint-space move), got none"
+            + (
+                f" (keys given: {', '.join(fields.escaped(str(k)) for k in table)})"
+                if table
+                else ""
+            )
+        )
     relative = fields.boolean(table.get("relative", False), where, "relative")
+    if relative and q_prev is None:
+        raise fields.error(
+            where,
+            "relative",
+            "an absolute orientation after a joints_deg waypoint (its orientation is the "
+            "gimbal's, known only to the planner)",
+            "relative = true",
+        )
     r, form, written = _read_orientation(table, where, relative)
     shortest = fields.boolean(table.get("shortest", True), where, "shortest")
     if relative:
@@ -430,7 +514,7 @@ def _parse_waypoint(
                 "split it over several waypoints)",
                 f"{written:g}°",
             )
-        if relative or prev_known:
+        if q_prev is not None and (relative or prev_known):
             arc = quat.multiply(quat.conjugate(q_prev), q)
             if arc[0] < 0 and np.linalg.norm(arc[1:]) < _FULL_TURN_EPS:
                 raise fields.error(
@@ -440,24 +524,7 @@ def _parse_waypoint(
                     "a full 360° turn (q = -q_prev) about an undefined axis; split it over "
                     "several waypoints or set shortest = true",
                 )
-    hold = fields.number(
-        table.get("hold", 0.0),
-        where,
-        "hold",
-        f"a time in seconds, 0 to {MAX_TIME_S:g} (a day)",
-        lo=0.0,
-        hi=MAX_TIME_S,
-    )
-    duration = None
-    if "duration" in table:
-        duration = fields.number(
-            table["duration"],
-            where,
-            "duration",
-            f"a time in seconds, {MIN_DURATION_S:g} to {MAX_TIME_S:g} (a day)",
-            lo=MIN_DURATION_S,
-            hi=MAX_TIME_S,
-        )
+    hold, duration = _times(table, where)
     name = fields.string(table["name"], where, "name") if "name" in table else None
     wp = Waypoint(
         index=index,
@@ -523,10 +590,18 @@ def parse_tour(data: Mapping[str, Any], source: str = "<string>") -> Tour:
             f"{len(tables)}",
         )
     waypoints = []
-    q_prev = start
+    q_prev: NDArray[np.float64] | None = start
     for i, table in enumerate(tables, start=1):
         # Waypoint 1's absolute move starts at the gimbal's present pose, unknown here.
         wp, q_prev = _parse_waypoint(table, i, source, q_prev, prev_known=i > 1)
+        if wp.joints is not None and interpolation == "smooth":
+            raise fields.error(
+                f"{source}: waypoint {i}",
+                "joints_deg",
+                'an orientation with interpolation = "smooth" (one spline through orientations; '
+                'a joint-space move is "slerp" mode\'s)',
+                fields.show(table["joints_deg"]),
+            )
         waypoints.append(wp)
     return Tour(
         name=name,

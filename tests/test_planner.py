@@ -520,8 +520,7 @@ def test_winding_a_joint_past_its_range_raises() -> None:
     with pytest.raises(UnreachableError, match="waypoint 3") as info:
         plan_text(step * 3, source="w.toml", gimbal=g)
     msg = str(info.value)
-    assert "past its range" in msg
-    assert "joint 1 (outer)" in msg
+    assert "joint 1 (outer) past the +200° end of its range [-200°, 200°]" in msg
     assert msg.startswith("w.toml: ")
 
 
@@ -543,7 +542,7 @@ def test_a_long_pitch_is_refused_by_the_middle_joints_range() -> None:
     text = waypoint(
         "relative = true\naxis_angle = { axis = [0, 1, 0], deg = 270 }", "shortest = false"
     )
-    with pytest.raises(UnreachableError, match="past its range"):
+    with pytest.raises(UnreachableError, match=r"past the \+120° end of its range \[-120°, 120°\]"):
         plan_text(text)
 
 

@@ -461,7 +461,8 @@ WAYPOINT_ERRORS = [
     (
         "quat = [1, 0, 0, 0]\nhodl = 1",
         r"unknown key 'hodl' \(did you mean 'hold'\?\); expected one"
-        r" of: quat, axis_angle, rotvec_deg, euler, compose, relative, frame, hold, duration, name",
+        r" of: quat, axis_angle, rotvec_deg, euler, compose, joints_deg, relative, frame, hold, "
+        r"duration, name",
     ),
     (
         "axis_angle = { axis = [1, 0, 0], deg = 9, rad = 1 }",
@@ -477,7 +478,7 @@ WAYPOINT_ERRORS = [
     (
         "hold = 1",
         r"expected exactly one orientation key \(quat, axis_angle, rotvec_deg, euler, "
-        r"compose\), got none \(keys given: hold\)",
+        r"compose\) or joints_deg \(a joint-space move\), got none \(keys given: hold\)",
     ),
     ("axis_angle = { axis = [1, 0, 0] }", r"key 'axis_angle.deg': expected keys 'axis' and 'deg'"),
     ('euler = { seq = "ZYX" }', r"key 'euler.deg': expected keys 'seq' and 'deg'"),
