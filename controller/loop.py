@@ -51,7 +51,7 @@ from controller.config import DEFAULT_MAX_TRACKING_ERROR_DEG, GimbalConfig
 from controller.dynamixel import control_table
 from controller.errors import GimbalError, TrackingError
 from controller.gimbal import Gimbal
-from controller.planner import Tick, Trajectory
+from controller.planner import Segment, Tick, Trajectory
 from controller.runlog import RunLog
 
 __all__ = [
@@ -312,6 +312,7 @@ def execute(
     progress: Callable[[float, float], None] | None = None,
     on_tick: Callable[[JointState], None] | None = None,
     tracking: TrackingGuard = TrackingGuard(),
+    pause: Callable[[Segment], None] | None = None,
 ) -> RunResult:
     """Run ``trajectory`` on an entered ``backend``; see the module docstring.
 
@@ -319,7 +320,10 @@ def execute(
     is called now and then with (t, total) for a progress display; ``on_tick`` after every
     tick with that tick's reading (to record video, or mirror the joints in a viewer).
     ``tracking`` is the tracking guard, ``TrackingGuard.from_config(cfg)`` for the config's
-    ``[control] max_tracking_error_deg``; without it, that key's default (10°).
+    ``[control] max_tracking_error_deg``; without it, that key's default (10°). ``pause`` (the
+    step-through mode) is called with each move's segment before the move begins, holding the
+    pose inside ``backend.keep_alive()`` (the servos' watchdog is fed); the plan's clock stands
+    still meanwhile. A KeyboardInterrupt from it stops the run like Ctrl-C.
     """
     period = backend.period
     state = backend.read()
@@ -345,12 +349,19 @@ def execute(
     # on its way. ``taken`` is the reading not yet recorded.
     now, ahead = trajectory.at(0.0), trajectory.at(period)
     taken: tuple[float, JointState, Tick, Joints] | None = None
+    announced = -1  # the last move segment ``pause`` was called for
     try:
         for k in range(ticks):
             t = k * period
             if taken is not None:
                 tracker.record(*taken)
                 taken = None
+            if pause is not None and ahead.segment > announced:
+                segment = trajectory.segments[ahead.segment]
+                announced = ahead.segment
+                if segment.kind == "move":
+                    with backend.keep_alive():  # holding: the last goal is the pose held
+                        pause(segment)
             (j0, j1, j2), (v0, v1, v2) = ahead.joints, ahead.joint_velocity
             goal = (j0 + lead0 * v0, j1 + lead1 * v1, j2 + lead2 * v2)
             state = backend.read()

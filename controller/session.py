@@ -78,6 +78,7 @@ def run_tour(
     settle: float = 0.5,
     view: bool = False,
     web: Any = None,
+    pause: Callable[[Any], None] | None = None,
     **backend_options: Any,
 ) -> Outcome:
     """Plan ``tour`` from the gimbal's present pose and run it; see the module docstring."""
@@ -135,6 +136,7 @@ def run_tour(
                 progress,
                 on_tick=on_tick,
                 tracking=TrackingGuard.from_config(cfg),
+                pause=pause,
             )
         finally:
             # The bus' own account (retries, strays, drains, ...), also of a run that failed.

@@ -59,6 +59,8 @@ except ImportError as _exc:  # the CLI prints this one line instead of a traceba
         "pip install mujoco-studio mujoco-studio-wasm (the same version as mujoco)"
     ) from None
 
+#: How far [s] the simulated clock may fall behind the wall clock before pacing starts afresh.
+PACE_SLACK_S = 0.25
 #: At most this many states per second of wall time go to the browsers (the viewer's own rate).
 SEND_HZ = 60.0
 #: Default spectator limit: a classroom (the viewer's own default is 8, its cap 32).
@@ -236,6 +238,10 @@ class WebView:
             ahead = float(data.time) - (time.monotonic() - self._start)
             if ahead > 0:
                 time.sleep(ahead)
+            elif ahead < -PACE_SLACK_S:
+                # Behind the wall clock (a step-through pause, a slow machine): pace from here
+                # on, rather than race through the rest of the run to catch up.
+                self._start = time.monotonic() - float(data.time)
         if time.monotonic() < self._next_send:
             return
         self._copy_state(data)

@@ -21,6 +21,7 @@ import time
 from pathlib import Path
 from types import SimpleNamespace
 
+import mujoco
 import numpy as np
 import pytest
 
@@ -385,3 +386,20 @@ def test_web_view_end_to_end_in_headless_chromium(tmp_path: Path) -> None:
     g = load_gimbal(("XL430-W250",) * 3)
     with WebView(g.model, g.data, port=port, realtime=False) as again:
         assert again.port == port
+
+
+def test_web_view_paces_afresh_after_a_pause_instead_of_racing(gimbal, monkeypatch) -> None:
+    """A step-through pause leaves the simulated clock behind the wall clock: the view must go
+    on at real time from there, not race through the rest of the run to catch up."""
+    view = WebView(gimbal.model, None)  # not entered: no server; only the pacing is tested
+    monkeypatch.setattr(view, "_send", lambda: None)
+    monkeypatch.setattr(view, "_copy_state", lambda data: None)
+    data = mujoco.MjData(gimbal.model)
+    view.frame(data)  # t = 0
+    time.sleep(0.4)  # the pause: the wall clock runs on, the simulation does not
+    data.time = 0.01
+    view.frame(data)
+    data.time = 0.21
+    start = time.monotonic()
+    view.frame(data)  # 0.2 s of simulated time later: about 0.2 s of wall time later
+    assert time.monotonic() - start >= 0.15

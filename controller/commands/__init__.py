@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Callable
-from typing import TextIO
+from typing import Any, TextIO
 
 #: Modules under controller.commands, in the order ``gimbal --help`` lists them.
 COMMANDS = (
@@ -143,3 +143,34 @@ def add_bus_arguments(parser: argparse.ArgumentParser, with_backend: bool = Fals
     parser.add_argument(
         "--baud", type=int, default=None, help=f"bus baud rate (config's [dynamixel]){only}"
     )
+
+
+def step_prompt(
+    answers: TextIO | None = None, out: TextIO | None = None
+) -> Callable[[object], None]:
+    """The step-through pause (``--step``): before each move, say what comes and wait for a line
+    on ``answers`` (stdin): Enter goes on, ``q`` stops the run (as Ctrl-C does). Piped input
+    works: each line is one step; at its end the rest runs without waiting."""
+    answers = answers or sys.stdin
+    out = out or sys.stderr
+    ended = [False]
+
+    def pause(segment: object) -> None:
+        if ended[0]:
+            return
+        seg: Any = segment
+        to = f"waypoint {', '.join(map(str, seg.waypoints))}" if seg.waypoints else "the end"
+        name = f" ({seg.name})" if seg.name else ""
+        out.write(f"next: move to {to}{name}, {seg.duration:.2f} s; Enter to go, q to stop: ")
+        out.flush()
+        line = answers.readline()
+        if not line:  # the input ended: run the rest straight through
+            ended[0] = True
+            out.write("(no more input: running on)\n")
+            return
+        if not answers.isatty():
+            out.write("\n")  # the answer was not echoed
+        if line.strip().lower() in ("q", "quit", "stop"):
+            raise KeyboardInterrupt("stopped at a step")
+
+    return pause

@@ -13,7 +13,13 @@ import sys
 from pathlib import Path
 from typing import TextIO
 
-from controller.commands import add_bus_arguments, add_web_arguments, bus_options, web_options
+from controller.commands import (
+    add_bus_arguments,
+    add_web_arguments,
+    bus_options,
+    step_prompt,
+    web_options,
+)
 from controller.config import DEFAULT_CONFIG
 from controller.registry import BACKENDS
 
@@ -35,6 +41,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="directory for pictures and the run log (default runs/lessons/NAME)",
     )
     p.add_argument("--quick", action="store_true", help="short holds (for tests and CI)")
+    p.add_argument(
+        "--step",
+        action="store_true",
+        help="wait for Enter before each move, holding the pose (q stops); lines from a pipe work",
+    )
     add_bus_arguments(p, with_backend=True)
     add_web_arguments(p)
     p.set_defaults(handler=handle)
@@ -93,6 +104,7 @@ def handle(args: argparse.Namespace) -> int:
         quick=args.quick,
         backend_options=bus_options(args),
         web=web_options(args),
+        pause=step_prompt() if args.step else None,
     ) as lab:
         result = lesson.run(lab)
     print_result(result, sys.stdout)

@@ -24,6 +24,7 @@ from controller.commands import (
     bus_options,
     print_table,
     progress_bar,
+    step_prompt,
     web_options,
 )
 from controller.config import DEFAULT_CONFIG
@@ -49,6 +50,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     run.add_argument(
         "--view", action="store_true", help="watch in MuJoCo's viewer, at real time [desktop]"
     )
+    run.add_argument(
+        "--step",
+        action="store_true",
+        help="wait for Enter before each move, holding the pose (q stops); lines from a pipe work",
+    )
     add_bus_arguments(run, with_backend=True)
     run.set_defaults(handler=handle)
 
@@ -73,10 +79,11 @@ def handle(args: argparse.Namespace) -> int:
             video=args.video,
             view=args.view,
             web=web_options(args),
-            progress=progress_bar(sys.stderr),
+            progress=None if args.step else progress_bar(sys.stderr),
+            pause=step_prompt() if args.step else None,
             **options,
         )
-    if sys.stderr.isatty():
+    if sys.stderr.isatty() and not args.step:
         sys.stderr.write("\n")  # end the progress line
     r = outcome.result
     late = f", {r.late_ticks} late" if r.late_ticks else ""

@@ -778,7 +778,16 @@ class DynamixelBackend:
         """While a command waits for a person with torque on: a heartbeat thread reads the
         servos' state every third of the watchdog time (feeding the watchdog, and checking
         torque and errors); the first fault it saw is raised on exit. A host that stalls even
-        so (the heartbeat thread starved) trips the watchdog, and that is named on exit."""
+        so (the heartbeat thread starved) trips the watchdog, and that is named on exit. The
+        control clock restarts after the pause: the next tick is not counted late for it."""
+        try:
+            with self._heartbeat():
+                yield
+        finally:
+            self._deadline = None
+
+    @contextlib.contextmanager
+    def _heartbeat(self) -> Iterator[None]:
         if not (self._armed and self._torque):
             yield
             return

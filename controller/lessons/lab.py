@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
@@ -83,7 +83,8 @@ class Lab:
     """Where lessons run: config, backend name, output directory, and quick mode.
 
     ``quick`` shortens holds (for tests and CI); the motions stay the same, since a lesson's
-    point is the pose it ends in.
+    point is the pose it ends in. ``pause`` (the step-through mode) is called before each move
+    of every run, holding the pose (see ``loop.execute``).
     """
 
     def __init__(
@@ -94,8 +95,10 @@ class Lab:
         quick: bool = False,
         backend_options: Mapping[str, Any] | None = None,
         web: Mapping[str, Any] | None = None,
+        pause: Callable[[Any], None] | None = None,
     ) -> None:
         self.out = Path(out)
+        self.pause = pause
         self.backend = backend
         #: e.g. {"port": "/dev/ttyUSB0", "baudrate": 1000000} for the Dynamixel backend.
         self.backend_options = dict(backend_options or {})
@@ -163,6 +166,7 @@ class Lab:
             log=self.path(f"{name}.csv"),
             settle=0.2,
             web=self.web,
+            pause=self.pause,
             **self.backend_options,
         )
         return _collect(outcome.trajectory, outcome.result, outcome.log)
@@ -193,6 +197,7 @@ class Lab:
                 0.2,
                 on_tick=on_tick,
                 tracking=TrackingGuard.from_config(cfg),
+                pause=self.pause,
             )
         return _collect(trajectory, result, log_path)
 
