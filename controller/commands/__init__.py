@@ -14,6 +14,7 @@ from typing import Any, TextIO
 #: Modules under controller.commands, in the order ``gimbal --help`` lists them.
 COMMANDS = (
     "run",
+    "live",
     "emulate",
     "doctor",
     "setup",
