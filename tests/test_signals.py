@@ -59,12 +59,13 @@ def test_sigterm_at_a_random_moment_ends_with_torque_per_on_exit(seed, second, t
             if second is not None:
                 time.sleep(second)
                 proc.terminate()
-            out, err = proc.communicate(timeout=WAIT_S)
+            _, err = proc.communicate(timeout=WAIT_S)
         finally:
             if proc.poll() is None:
                 proc.kill()
         servos = emu.command("state")["servos"]
-    assert proc.returncode == 130, (proc.returncode, out, err)
+    if proc.returncode != 130:  # the whole of stderr: an assertion's repr would cut it short
+        pytest.fail(f"exit {proc.returncode}, expected 130; stderr:\n{err}")
     assert {k: s["torque"] for k, s in servos.items()} == {"1": 0, "2": 0, "3": 0}, err
     assert "Traceback" not in err
 

@@ -523,7 +523,6 @@ class DynamixelBackend:
         state = self._read_state()
         saved = self.turn_store.load()
         multi = [j for j in self.joints if j.multi_turn]
-        now = time.monotonic()
         for j in multi:
             reading = state[j.id].position
             try:
@@ -555,7 +554,7 @@ class DynamixelBackend:
             )
         self._remap()
         for j in self.joints:
-            self._trusted[j.id] = (state[j.id].position + self._turns[j.id], now)
+            self._trusted[j.id] = (state[j.id].position + self._turns[j.id], self.bus.requested_at)
         self._save_turns()
 
     def _save_turns(self, durable: bool = True) -> None:
@@ -690,8 +689,9 @@ class DynamixelBackend:
                 self.bus.stats.implausible += 1
                 return None  # refused; the careful path reads again
             seen.append((i, true, k * (ticks - centre) - offset))
+        stamp = self.bus.requested_at  # see _read_state
         for i, true, _ in seen:
-            trusted[i] = (true, now)
+            trusted[i] = (true, stamp)
         if now - self._saved_at >= SAVE_TURNS_S:
             self._save_turns(durable=False)  # on the tick: no fsync (the stop's save has one)
         # The loop owns time: a reading belongs to the tick it is taken in (as in the sim).
@@ -836,9 +836,12 @@ class DynamixelBackend:
             self._check(state)
             wrong = self._implausible(state)
             if wrong is None:
-                now = time.monotonic()
+                # Stamped with the request's time: the servos sampled after it, however late
+                # the reply was taken (a stalled host), so the goal guard never counts a stale
+                # reading as fresh.
+                stamp = self.bus.requested_at
                 for i, r in state.items():
-                    self._trusted[i] = (r.position + self._turns[i], now)
+                    self._trusted[i] = (r.position + self._turns[i], stamp)
                 return state
             self.bus.stats.implausible += 1
             if attempt == attempts - 1:
@@ -1008,7 +1011,7 @@ class DynamixelBackend:
                 if abs(true - last[0]) > self._max_speed[j.id] * (now - last[1]) + SLACK_TICKS:
                     self.bus.stats.implausible += 1
                     continue
-                self._trusted[j.id] = (true, now)
+                self._trusted[j.id] = (true, self.bus.requested_at)
                 goal[j.id] = min(j.hi_tick, max(j.lo_tick, r.position))
         if self.bus.dead:
             raise CommunicationError(f"port {self.bus.port_name} vanished: no hold was sent")

@@ -228,6 +228,11 @@ class Bus:
         # A Sync Read whose instruction has gone out and whose replies are still to be taken:
         # ((address, size, ids), fast), see begin_sync_read.
         self._inflight: tuple[tuple[int, int, tuple[int, ...]], bool] | None = None
+        self._inflight_sent_at = 0.0
+        self._sent_at = 0.0  # when the last instruction began to go out (monotonic) [s]
+        #: When the instruction of the last Sync Read that succeeded went out (monotonic) [s]:
+        #: its servos sampled their state after that, however late the replies were taken.
+        self.requested_at = 0.0
         self.last_traffic = time.monotonic()  # when an instruction last went out [s]
         # Signal deferral (see the module docstring).
         self._depth = 0  # transactions of the main thread in progress
@@ -413,6 +418,7 @@ class Bus:
                 self._kept[key] = packet
         # The replies cannot come before the instruction has crossed the line.
         self._sent_ms = len(packet) * self._byte_ms
+        self._sent_at = time.monotonic()
         if flush:
             port.clearPort()
         written = port.writePort(packet)
@@ -728,6 +734,7 @@ class Bus:
         sent = False  # the first attempt's instruction went out with begin_sync_read
         if self._inflight is not None and self._inflight == ((address, size, ids), fast):
             self._inflight, sent = None, True
+        sent_at = self._inflight_sent_at
         attempts = 1 + (self.retries if retries is None else retries)
         failure: _AttemptError | None = None
         use_fast = fast
@@ -739,8 +746,11 @@ class Bus:
                 if attempt:
                     self.stats.retries += 1
                 if use_fast:
-                    return self._fast_read(port, ids, address, size, sent, raw)
-                return self._plain_read(port, ids, address, size, sent, raw)
+                    values = self._fast_read(port, ids, address, size, sent, raw)
+                else:
+                    values = self._plain_read(port, ids, address, size, sent, raw)
+                self.requested_at = sent_at if sent else self._sent_at
+                return values
             except _AttemptError as failed:
                 failure = failed
                 self._count(failed.result)
@@ -774,6 +784,7 @@ class Bus:
                 self._settle(port)
             self._send_sync_read(port, ids, address, size, fast)
             self._inflight = ((address, size, ids), fast)
+            self._inflight_sent_at = self._sent_at
         except _AttemptError:
             pass
         except _PORT_ERRORS as err:
