@@ -331,6 +331,20 @@ def test_antipodal_tour_takes_the_short_way_unless_asked_otherwise() -> None:
     assert turned[(9,)] == pytest.approx(0.5 * math.pi, abs=1e-6)  # home the short way: 90°
 
 
+def test_antipodal_waypoint_3_turns_back_the_way_its_comment_says() -> None:
+    """Its comment once said the payload "keeps turning counter-clockwise" to complete the full
+    turn; the tie-break (joints nearer zero) turns it back about -z, as its comment now says."""
+    tour = load_tour(TOURS / "antipodal.toml")
+    text = (TOURS / "antipodal.toml").read_text()
+    comment = text.split('name = "home"', 1)[1].split("quat =", 1)[0]
+    assert "turns back" in comment and "clockwise" in comment
+    traj = plan(tour, LIMITS, GIMBAL)
+    (seg,) = [s for s in moves(traj) if s.waypoints == (3,)]
+    mid = traj.at(0.5 * (seg.t0 + seg.t1))
+    assert mid.omega[2] < 0  # about -z: clockwise seen from above
+    assert seg.joints_end[0] == pytest.approx(0.0, abs=1e-9)  # the outer ring back at 0°, not 360°
+
+
 def test_minus_q_of_the_previous_waypoint_gives_no_motion() -> None:
     text = waypoint("axis_angle = { axis = [1, 2, 3], deg = 70 }", "hold = 0.5")
     q = np.array(tour_of(text).waypoints[0].q)
