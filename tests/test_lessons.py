@@ -132,6 +132,24 @@ def test_euler_angles_lecture_entry_is_a_slip(results: dict[str, LessonResult]) 
     assert results["euler-angles"].values["lecture_entry_error"] > 0.1
 
 
+def test_euler_angles_names_the_lecture_order_in_both_conventions(
+    results: dict[str, LessonResult],
+) -> None:
+    """The lecture's "XYZ order" is 'xyz' (a_x, a_y, a_z) or 'ZYX' (a_z, a_y, a_x) here; typing
+    'XYZ' is another rotation, as far away as scipy says."""
+    from scipy.spatial.transform import Rotation
+
+    r = results["euler-angles"]
+    text = "\n".join(r.lines)
+    assert "'xyz' with (a_x, a_y, a_z) or 'ZYX' with (a_z, a_y, a_x)" in text
+    away = Rotation.from_euler("xyz", [40, 20, 30], degrees=True).inv() * Rotation.from_euler(
+        "XYZ", [40, 20, 30], degrees=True
+    )
+    assert r.values["xyz_vs_XYZ_deg"] == pytest.approx(np.degrees(away.magnitude()), abs=1e-9)
+    assert 25 < r.values["xyz_vs_XYZ_deg"] < 27  # the 26° the issue measured
+    assert f"{r.values['xyz_vs_XYZ_deg']:.1f}° away" in text
+
+
 def test_slerp_is_the_only_constant_rate_path(results: dict[str, LessonResult]) -> None:
     v = results["slerp"].values
     assert v["SLERP_rate_spread"] < 1e-6

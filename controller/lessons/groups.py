@@ -431,6 +431,30 @@ def euler_angles(lab: Lab) -> LessonResult:
         "library",
     )
     res.values["lecture_entry_error"] = float(abs(R_lecture[0, 2] - R_lib[0, 2]))
+    # The lecture calls this product the "XYZ order" (x first, then y, then z, about fixed
+    # axes). In scipy's rule, which this library follows, that is "xyz" (lower case: extrinsic)
+    # with (a_x, a_y, a_z), or "ZYX" (upper case: intrinsic) with (a_z, a_y, a_x); "XYZ" is
+    # another rotation altogether.
+    xyz = a[::-1]  # (a_x, a_y, a_z)
+    q_xyz, q_XYZ = quat.from_euler(xyz, "xyz"), quat.from_euler(xyz, "XYZ")
+    apart = math.degrees(float(quat.angle(q, q_XYZ)))
+    res.say(
+        'names: the lecture\'s "XYZ order" (x first, then y, then z, fixed axes) is this '
+        "library's 'xyz' with (a_x, a_y, a_z) or 'ZYX' with (a_z, a_y, a_x):",
+        f"    from_euler(({', '.join(f'{v:g}°' for v in np.degrees(xyz))}), 'xyz') = "
+        f"{fmt_q(q_xyz)}",
+        f"    from_euler(({', '.join(f'{v:g}°' for v in np.degrees(xyz))}), 'XYZ') = "
+        f"{fmt_q(q_XYZ)}: {apart:.1f}° away (intrinsic X, Y, Z: another rotation)",
+    )
+    res.check(
+        "lecture's XYZ order as 'xyz' vs 'ZYX'",
+        0.0,
+        float(quat.angle(q, q_xyz)),
+        1e-12,
+        "",
+        "library",
+    )
+    res.values["xyz_vs_XYZ_deg"] = apart
     run = lab.run_tour(
         "euler-angles",
         {
