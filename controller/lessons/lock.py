@@ -117,11 +117,35 @@ def gimbal_lock(lab: Lab) -> LessonResult:
         previous_duration = seg.duration
         needed = limit_v / measure
         res.values[f"needed_joint_speed_{p:g}"] = needed
+    # The rates per 1°/s above are those where each turn starts. An x turn from near the lock
+    # leaves it as it goes (|cos θ₂| grows along it) and the joints' rates per unit ω fall, so
+    # the planner speeds up on the way, every joint within its limit throughout.
+    last = next(
+        n
+        for n, s in enumerate(run.trajectory.segments)
+        if s.kind == "move" and s.name == f"pitch {pitches[-1]:g} + x 10"
+    )
+    rows = np.flatnonzero(seg_col == last)
+    omega = np.degrees(np.linalg.norm(plan_all.omega[rows], axis=1))
+    measures = np.asarray(gimbal.singularity_measure(plan_all.joints[rows]))
+    at_peak, start = float(measures[int(np.argmax(omega))]), float(measures[0])
+    res.check(
+        f"pitch {pitches[-1]:g}° + x 10: its peak |ω| comes away from the lock (|cos θ₂| there "
+        "minus at the start, if less)",
+        0.0,
+        max(0.0, start - at_peak),
+        1e-12,
+        "",
+        "plan",
+    )
     res.say(
         f"at {pitches[-1]:g}° a {limit_v:g}°/s payload turn would need "
         f"{res.values[f'needed_joint_speed_{pitches[-1]:g}']:.0f}°/s of the outer and inner joints:"
-        f" the planner turns the payload at most {joint_limit:g} · |cos θ₂| = "
-        f"{joint_limit * table[-1][1]:.1f}°/s there",
+        f" the planner starts it at most {joint_limit:g} · |cos θ₂| = "
+        f"{joint_limit * table[-1][1]:.1f}°/s. The turn leaves the lock as it goes (|cos θ₂| "
+        f"{start:.4f} at its start, {at_peak:.4f} where it is fastest), so it speeds up on the "
+        f"way, to {table[-1][3]:.1f}°/s, every joint within {joint_limit:g}°/s: the rates per "
+        "1°/s in the table (tan θ₂, 1/cos θ₂) are those where each turn starts",
     )
     fig, axes = pictures.figure(
         3,
