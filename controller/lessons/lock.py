@@ -41,6 +41,8 @@ def gimbal_lock(lab: Lab) -> LessonResult:
     run = lab.run_tour("gimbal-lock", {"limits": limits, "waypoint": waypoints})
     res.log = run.log_path
     res.say(
+        "(beyond the lecture, which stops at Euler angles: what their singularity does to a "
+        "gimbal that follows a quaternion plan)",
         "J θ̇ = ω, columns z, R_z(θ₁) y, R_z(θ₁)R_y(θ₂) x;  |det J| = |cos θ₂| → 0 at θ₂ = ±90°",
         f"limits: payload {PAYLOAD_LIMIT_DEG_S:g}°/s, every joint {joint_limit:g}°/s",
         f"{'pitch':>6s} {'|cos θ₂|':>9s} {'θ̇ per 1°/s about x':>22s} {'10° takes':>10s} "
