@@ -205,3 +205,16 @@ def test_a_mistyped_lesson_name_gets_the_closest_one() -> None:
     with pytest.raises(ValueError) as info:
         get_lesson("xyzzy")
     assert "did you mean" not in str(info.value)
+
+
+def test_half_angle_gives_the_lectures_reason_and_names_the_move_it_made(
+    results: dict[str, LessonResult],
+) -> None:
+    r = results["half-angle"]
+    text = "\n".join(r.lines)
+    assert "q v∥ q⁻¹ = v∥, q v⊥ q⁻¹ = q² v⊥" in text
+    labels = [c.label for c in r.checks]
+    assert "payload z after q = e^{(π/4)j} (90° about y): angle to i" in labels
+    assert not any("after e^{(π/2)j}" in label for label in labels)  # it moved by e^{(π/4)j}
+    (reason,) = [c for c in r.checks if c.label.startswith("q v⊥ q⁻¹ vs q² v⊥")]
+    assert reason.ok

@@ -268,6 +268,27 @@ def half_angle(lab: Lab) -> LessonResult:
         "",
         "library",
     )
+    # The lecture's reason for θ/2: split v = v∥ + v⊥ along and across n̂. q commutes with v∥
+    # (both are along n̂) and anticommutes past v⊥ (v⊥ q⁻¹ = q v⊥ for v⊥ ⊥ n̂), so
+    # q v q⁻¹ = v∥ + q² v⊥: the part that turns is turned by q twice.
+    v_par = float(Z @ n) * n
+    v_perp = Z - v_par
+    p_perp = Quaternion(0, *v_perp)
+    twice = q * q * p_perp
+    res.say(
+        "why θ/2: v = v∥ + v⊥ (along n̂ and across it); q v∥ q⁻¹ = v∥, q v⊥ q⁻¹ = q² v⊥, so "
+        "the sandwich turns v⊥ by q twice: q = e^{θn/2} turns it by θ",
+        f"    v∥ = {fmt_v(v_par, 4)} stays: q v∥ q⁻¹ = {(q * Quaternion(0, *v_par) * q.conj())}",
+        f"    v⊥ = {fmt_v(v_perp, 4)}: q v⊥ q⁻¹ = {q * p_perp * q.conj()}, q² v⊥ = {twice}",
+    )
+    res.check(
+        "q v⊥ q⁻¹ vs q² v⊥ (max component)",
+        0.0,
+        float(np.abs((q * p_perp * q.conj()).array - twice.array).max()),
+        1e-12,
+        "",
+        "library",
+    )
     run = lab.run_tour(
         "half-angle",
         {
@@ -289,7 +310,8 @@ def half_angle(lab: Lab) -> LessonResult:
         f"measured: after 90° about (1,0,1)/√2: {fmt_v(z_general, 4)} "
         f"({err_g:.3f}° from Rodrigues)",
     )
-    res.check("payload z after e^{(π/2)j}: angle to i", 0.0, err_s)
+    # The gimbal turned by q = e^{(π/4)j}: 90° about y is a quaternion of half that angle.
+    res.check("payload z after q = e^{(π/4)j} (90° about y): angle to i", 0.0, err_s)
     res.check("payload z after the general turn: angle to Rodrigues", 0.0, err_g)
     fig, axes = pictures.figure(
         1, 2, "Why θ/2: where does v = k go when turned by θ?", size=(12, 4.8)
