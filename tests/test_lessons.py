@@ -218,3 +218,12 @@ def test_half_angle_gives_the_lectures_reason_and_names_the_move_it_made(
     assert not any("after e^{(π/2)j}" in label for label in labels)  # it moved by e^{(π/4)j}
     (reason,) = [c for c in r.checks if c.label.startswith("q v⊥ q⁻¹ vs q² v⊥")]
     assert reason.ok
+
+
+def test_tangent_space_shows_one_identity_once(results: dict[str, LessonResult]) -> None:
+    """w(q⁻¹q̇) and q·q̇ are one number; the lesson no longer checks it twice as if two."""
+    r = results["tangent-space"]
+    labels = [c.label for c in r.checks]
+    assert not any(label.startswith("max |w(q⁻¹q̇)|") for label in labels)
+    assert "w(q*q̇) − q·q̇, the identity (max)" in labels
+    assert "one identity, not a second confirmation" in "\n".join(r.lines)

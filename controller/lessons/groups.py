@@ -70,6 +70,13 @@ def tangent_space(lab: Lab) -> LessonResult:
     w_rel = np.abs(body[moving, 0]) / np.linalg.norm(body[moving], axis=1)
     k = int(np.argmax(speed))
     omega_world = 2 * quat.multiply(qd[k], quat.conjugate(q[k]))[1:]
+    omega_body = 2 * body[k, 1:]
+    # w of q⁻¹q̇ is q·q̇ itself (the scalar part of q* q̇ is the 4-D dot product): the same
+    # number, so it is shown once; the body rate's direction is a second measurement.
+    identity = float(np.abs(body[:, 0] - np.sum(q * qd, axis=1)).max())
+    body_err = math.degrees(
+        math.acos(min(1.0, abs(float(omega_body @ axis)) / float(np.linalg.norm(omega_body))))
+    )
     plan = run.trajectory.sample(t[k])
     planned = plan.omega[0]
     dir_err = math.degrees(
@@ -81,12 +88,16 @@ def tangent_space(lab: Lab) -> LessonResult:
         "quaternions, the Lie algebra ℝ³. Elsewhere q⁻¹ q̇ = (0, ω_body/2) brings them back there.",
         f"on the gimbal: 60° about {fmt_v(axis, 3)}; from the payload sensor at 100 Hz:",
         f"    max |q·q̇| / |q̇| while moving = {tangent.max():.2e}",
-        f"    max |w of q⁻¹q̇| / |q⁻¹q̇|    = {w_rel.max():.2e}",
+        f"    the w of q⁻¹q̇ is that same number (w of q* q̇ = q·q̇; |q⁻¹q̇| = |q̇|): "
+        f"{w_rel.max():.2e}, one identity, not a second confirmation",
         f"    at peak speed: ω = 2 q̇ q⁻¹ = {fmt_v(np.degrees(omega_world), 2, '°/s')}, planned "
-        f"{fmt_v(np.degrees(planned), 2, '°/s')}",
+        f"{fmt_v(np.degrees(planned), 2, '°/s')}; in the body, 2 q⁻¹q̇ = "
+        f"{fmt_v(np.degrees(omega_body), 2, '°/s')} (a turn about a fixed axis: the same axis "
+        "in the payload's frame)",
     )
     res.check("max |q·q̇|/|q̇| (tangent) ×100", 0.0, 100 * tangent.max(), 1.0, "%")
-    res.check("max |w(q⁻¹q̇)| / |q⁻¹q̇| ×100", 0.0, 100 * w_rel.max(), 1.0, "%")
+    res.check("w(q*q̇) − q·q̇, the identity (max)", 0.0, identity, 1e-12, "", "library")
+    res.check("direction of measured body ω vs the axis", 0.0, body_err, 2.0)
     res.check("direction of measured ω vs the axis", 0.0, dir_err, 2.0)
     res.check(
         "measured |ω| at peak vs plan",
