@@ -227,3 +227,22 @@ def test_tangent_space_shows_one_identity_once(results: dict[str, LessonResult])
     assert not any(label.startswith("max |w(q⁻¹q̇)|") for label in labels)
     assert "w(q*q̇) − q·q̇, the identity (max)" in labels
     assert "one identity, not a second confirmation" in "\n".join(r.lines)
+
+
+def test_equal_scales_makes_a_cube_around_the_points() -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from controller.lessons.pictures import equal_scales
+
+    ax = plt.figure().add_subplot(projection="3d")
+    points = np.array([[0.0, 0.0, 0.0], [60.0, 0.0, 5.0], [30.0, 2.0, 1.0]])
+    equal_scales(ax, points)
+    spans = [np.diff(lim)[0] for lim in (ax.get_xlim(), ax.get_ylim(), ax.get_zlim())]
+    assert spans == pytest.approx([spans[0]] * 3)
+    assert spans[0] >= 60.0
+    for lim, column in zip((ax.get_xlim(), ax.get_ylim(), ax.get_zlim()), points.T, strict=True):
+        assert lim[0] <= column.min() and column.max() <= lim[1]
+    plt.close(ax.figure)

@@ -291,6 +291,7 @@ def exp_log(lab: Lab) -> LessonResult:
     ax.plot(*plan_rv.T, lw=4, alpha=0.4, label="2 log q(t), planned")
     ax.plot(*rv.T, "--", color="tab:purple", label="2 log q(t), measured")
     ax.scatter(*np.degrees(2 * tau), color="k", label="2τ = θ n̂")
+    pictures.equal_scales(ax, np.vstack([plan_rv, rv, np.zeros(3)]))
     ax.set_xlabel("r_x [°]"), ax.set_ylabel("r_y [°]"), ax.set_zlabel("r_z [°]")
     ax.legend(fontsize=8)
     ax = fig.add_subplot(1, 2, 2)

@@ -84,6 +84,18 @@ def draw_axes(ax: Any, library: Any, measured: Any | None = None, title: str = "
         ax.set_title(title, fontsize=10)
 
 
+def equal_scales(ax: Any, points: Any) -> None:
+    """One scale on all three axes of a 3-D panel, a cube around ``points`` (N, 3): a straight
+    line then looks straight and an angle looks like itself."""
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    centre, half = (lo + hi) / 2, max(float((hi - lo).max()) / 2, 1e-9) * 1.05
+    ax.set_xlim(centre[0] - half, centre[0] + half)
+    ax.set_ylim(centre[1] - half, centre[1] + half)
+    ax.set_zlim(centre[2] - half, centre[2] + half)
+    ax.set_box_aspect((1, 1, 1))
+
+
 def axes_legend(ax: Any) -> None:
     """One legend for a :func:`draw_axes` panel (six entries: three axes × library/measured)."""
     ax.legend(fontsize=7, loc="upper left", ncol=2)
