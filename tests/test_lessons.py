@@ -246,3 +246,20 @@ def test_equal_scales_makes_a_cube_around_the_points() -> None:
     for lim, column in zip((ax.get_xlim(), ax.get_ylim(), ax.get_zlim()), points.T, strict=True):
         assert lim[0] <= column.min() and column.max() <= lim[1]
     plt.close(ax.figure)
+
+
+def test_slerp_lesson_says_what_its_numbers_show(results: dict[str, LessonResult]) -> None:
+    """NLERP turns no further than SLERP (the same great circle); the planned |ω|/(L ṡ) shows
+    SLERP's constant speed (the single-tick measured ranges overlapped for all four); no
+    "fitted lag 0 ms"; the Euler path names its convention."""
+    r = results["slerp"]
+    text = "\n".join(r.lines)
+    lo, hi = r.values["SLERP_plan_ratio"]
+    assert lo == pytest.approx(1.0, abs=1e-6) and hi == pytest.approx(1.0, abs=1e-6)
+    for other in ("Euler XYZ", "joints", "NLERP"):
+        lo, hi = r.values[f"{other}_plan_ratio"]
+        assert hi - lo > 0.05, other
+    assert "NLERP follows the same great circle (151.82°)" in text
+    assert "the others speed up and slow down and go further" not in text
+    assert "fitted lag" not in text and "lag 0 ms" not in text
+    assert "'XYZ') (upper case, scipy's rule: intrinsic" in text

@@ -59,6 +59,8 @@ def slerp(lab: Lab) -> LessonResult:
         f"q_a = ZYX(−50°, 15°, 20°) = {fmt_q(qa)},  q_b = ZYX(70°, 35°, −40°) = {fmt_q(qb)}",
         f"v = 2 log(q_a⁻¹ q_b) = {L * 180 / math.pi:.2f}° about {np.round(v / L, 4).tolist()};"
         "  SLERP q(t) = q_a exp(t v / 2)",
+        "Euler XYZ: the angles of from_euler(…, 'XYZ') (upper case, scipy's rule: intrinsic, about "
+        "the moving x, then y′, then z″), each interpolated on its own the short way round",
     )
     gimbal, limits = lab.config.gimbal(), lab.config.motion_limits()
     paths = {k: SampledPath(f, L) for k, f in _methods(lab, qa, qb).items()}
@@ -146,7 +148,7 @@ def slerp(lab: Lab) -> LessonResult:
     curves = {}
     res.say(
         f"{'path':10s} {'turned (plan / measured)':>26s} {'peak |ω| plan / meas':>22s} "
-        f"{'|ω|/(L ṡ) min–max':>18s}  end vs q_b (measured)"
+        f"{'|ω|/(L ṡ) plan':>15s} {'measured*':>12s}  end vs q_b (measured)"
     )
     for name in names:
         i = next(k for k, s in enumerate(segments) if s.path is paths[name])
@@ -162,11 +164,15 @@ def slerp(lab: Lab) -> LessonResult:
         turned_meas = float(np.sum(meas_speed[rows]) * dt)
         wn = np.linalg.norm(paths[name].rate(np.linspace(0, L, 400)), axis=1)
         end = run.poses[name].angle_to(qb)
+        # The measured ratio over a 9-tick running mean: single-tick speeds jitter by a few %
+        # in the dead band, enough to hide what the plan shows.
+        smooth = np.convolve(ratio, np.ones(9) / 9, mode="valid")
         res.say(
             f"{name:10s} {turned_plan:11.2f}° / {turned_meas:7.2f}°    "
             f"{plan_speed[rows].max():8.2f} / {meas_speed[rows].max():6.2f}°/s "
-            f"{ratio.min():8.3f}–{ratio.max():.3f}   {end:.3f}°"
+            f"{wn.min():7.3f}–{wn.max():.3f} {smooth.min():6.3f}–{smooth.max():.3f}   {end:.3f}°"
         )
+        res.values[f"{name}_plan_ratio"] = (float(wn.min()), float(wn.max()))
         res.check(f"{name}: end pose vs q_b", 0.0, end)
         res.check(f"{name}: angle turned, measured vs plan", turned_plan, turned_meas, 2.0)
         if name == "SLERP":
@@ -195,10 +201,16 @@ def slerp(lab: Lab) -> LessonResult:
         0.1,
         "",
     )
-    res.say(f"(measured |ω| against ṡ {lag * 1000:.0f} ms earlier: the servos' fitted lag)")
+    if lag > 0:
+        when = f"ṡ {lag * 1000:.1f} ms earlier (the servos' lag left after the goal's lead)"
+    else:
+        when = "ṡ at the same instant (the goal's lead cancels the servos' lag)"
+    res.say(f"* measured |ω| over 9 ticks, against {when}")
     res.say(
-        "SLERP turns at a constant rate along its path (|ω|/(L ṡ) = 1) and turns the least:"
-        " it is the geodesic; the others speed up and slow down and go further."
+        "SLERP turns at a constant rate along its path (|ω|/(L ṡ) = 1) and turns the least: it "
+        "is the geodesic. The Euler-angle and joint paths go further; NLERP follows the same "
+        f"great circle ({math.degrees(L):.2f}°) but not at a constant rate: slower "
+        "at the ends, faster in the middle."
     )
 
     fig = pictures.figure(1, 1, "", size=(17, 5.4))[0]
@@ -212,7 +224,16 @@ def slerp(lab: Lab) -> LessonResult:
     for name in names:
         rows = curves[name][3]
         planned = quat.rotate(paths[name].orientation(np.linspace(0, L, 200)), [1.0, 0, 0])
-        ax.plot(*planned.T, color=COLOURS[name], lw=2.5, label=f"{name}: nose (x) path")
+        # NLERP's path is SLERP's great circle: drawn thinner, dashed, so SLERP's shows through.
+        same = name == "NLERP"
+        ax.plot(
+            *planned.T,
+            color=COLOURS[name],
+            lw=1.2 if same else 2.5,
+            ls="--" if same else "-",
+            zorder=3 if same else 2,
+            label=f"{name}: nose (x) path" + (" (SLERP's circle)" if same else ""),
+        )
         up = quat.rotate(paths[name].orientation(np.linspace(0, L, 200)), [0, 0, 1.0])
         ax.plot(*up.T, color=COLOURS[name], lw=1.2, ls=":")
         got = quat.rotate(ach[rows][::4], [1.0, 0, 0])
@@ -239,7 +260,7 @@ def slerp(lab: Lab) -> LessonResult:
         ax.plot(tau_mid, ratio, color=COLOURS[name], lw=1, ls="--", label=f"{name} measured")
     ax.axhline(1.0, color="k", lw=0.6, ls=":")
     ax.set_xlabel("fraction of the move (s)")
-    ax.set_ylabel(f"|ω| / (L ṡ)  (measured: servo lag {lag * 1000:.0f} ms removed)")
+    ax.set_ylabel("|ω| / (L ṡ)" + (f"  (measured: lag {lag * 1000:.1f} ms removed)" if lag else ""))
     ax.set_title(f"speed per unit of s, L = {math.degrees(L):.1f}°: SLERP stays at 1", fontsize=10)
     ax.legend(fontsize=8)
     res.pictures.append(pictures.save(fig, lab.path("slerp.png")))
