@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import io
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -263,3 +264,25 @@ def test_slerp_lesson_says_what_its_numbers_show(results: dict[str, LessonResult
     assert "the others speed up and slow down and go further" not in text
     assert "fitted lag" not in text and "lag 0 ms" not in text
     assert "'XYZ') (upper case, scipy's rule: intrinsic" in text
+
+
+@pytest.mark.parametrize(
+    "lesson, slip",
+    [
+        ("composition", "it is p₂, the vector turned twice, not q₂"),
+        ("exp-log", "log(e^{n̂θ}) = n̂θ holds for θ <= π only"),
+        ("algebra", "here q₂ q₁ is the product, q₁·q₂ = w₁w₂ + v₁·v₂ the dot product"),
+        ("slerp", "the t is missing, (1−t)p(0) + t p(1)"),
+    ],
+)
+def test_the_lectures_slips_are_pointed_out_where_their_topic_is_taught(
+    results: dict[str, LessonResult], lesson: str, slip: str
+) -> None:
+    assert slip in "\n".join(results[lesson].lines)
+
+
+def test_the_exp_log_slip_shows_the_other_way_round(results: dict[str, LessonResult]) -> None:
+    line = next(x for x in results["exp-log"].lines if "log(e^{n̂·200°}) = " in x)
+    shown = [float(v) for v in re.findall(r"[-+]\d+\.\d", line.split("200°}) = ")[1])[:3]]
+    n = np.array([0.0, 1.0, 1.0]) / np.sqrt(2)
+    np.testing.assert_allclose(shown, -160 * n, atol=0.06)  # 160° about −n̂, to the digit shown

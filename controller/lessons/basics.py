@@ -42,6 +42,9 @@ def algebra(lab: Lab) -> LessonResult:
         f"    by the formula {fmt_q(by_hand, 6)}",
         f"    library        {fmt_q(q, 6)}   |q₂ q₁| = {q.norm():.12f}",
         f"inverse q⁻¹ = (w, −x, −y, −z) = {q.inv()};  q⁻¹ q = {q.inv() * q}",
+        '(the lecture writes both the quaternion product and the 4-D dot product with "·": '
+        "here q₂ q₁ is the product, q₁·q₂ = w₁w₂ + v₁·v₂ the dot product, cos of half the angle "
+        "between them)",
     )
     res.check(
         "formula vs library product (max component)",

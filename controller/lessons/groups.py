@@ -33,6 +33,8 @@ def composition(lab: Lab) -> LessonResult:
         f"p = nose (1, 0, 0): q₂ (q₁ p q₁⁻¹) q₂⁻¹ = {fmt_v(twice, 4)}, "
         f"(q₂ q₁) p (q₂ q₁)⁻¹ = {fmt_v(once, 4)}",
         f"q₂ q₁ = {q2 * q1},  q₁ q₂ = {q1 * q2}",
+        "(the lecture's slide writes the left side as q₂ = q₂(q₁pq₁⁻¹)q₂⁻¹: it is p₂, the vector "
+        "turned twice, not q₂)",
     ]
     res.check(
         "twice rotated vs rotated by q₂ q₁",
@@ -258,6 +260,10 @@ def exp_log(lab: Lab) -> LessonResult:
         f"    exp(τ) = (cos|τ|, τ̂ sin|τ|) = {fmt_q(q)}",
         f"    log(exp(τ)) = {fmt_v(quat.log(q), 4)};  rotation vector 2 log q = "
         f"{fmt_v(np.degrees(quat.to_rotvec(q)), 2, '°')}",
+        "    (the lecture's log(e^{n̂θ}) = n̂θ holds for θ <= π only: past it, log gives the "
+        "other way round; e.g. log(e^{n̂·200°}) = "
+        f"{fmt_v(np.degrees(quat.log(quat.exp(n * math.radians(200)))), 1, '°')}, "
+        "160° about −n̂)",
     )
     res.check(
         "|log(exp τ) − τ|", 0.0, float(np.linalg.norm(quat.log(q) - tau)), 1e-12, "rad", "library"

@@ -59,6 +59,9 @@ def slerp(lab: Lab) -> LessonResult:
         f"q_a = ZYX(−50°, 15°, 20°) = {fmt_q(qa)},  q_b = ZYX(70°, 35°, −40°) = {fmt_q(qb)}",
         f"v = 2 log(q_a⁻¹ q_b) = {L * 180 / math.pi:.2f}° about {np.round(v / L, 4).tolist()};"
         "  SLERP q(t) = q_a exp(t v / 2)",
+        "(the lecture writes SLERP's linear case p(t) = (1−t)p(0) + p(1): the t is missing, "
+        "(1−t)p(0) + t p(1); and it leaves out the sign flip when q_a·q_b < 0, without which "
+        "SLERP takes the long way round)",
         "Euler XYZ: the angles of from_euler(…, 'XYZ') (upper case, scipy's rule: intrinsic, about "
         "the moving x, then y′, then z″), each interpolated on its own the short way round",
     )
