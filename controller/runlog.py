@@ -26,7 +26,6 @@ stall torque), in that order (:data:`EXTRA_COLUMNS`).
 from __future__ import annotations
 
 import contextlib
-import fcntl
 import json
 import math
 import os
@@ -39,6 +38,11 @@ from types import TracebackType
 from typing import Any, Self
 
 from controller.errors import OutputError
+
+try:
+    import fcntl  # POSIX: the lock that keeps a second run off a log
+except ImportError:  # Windows: logs are written unguarded
+    fcntl = None  # type: ignore[assignment]
 from controller.outputs import check_writable, reason, replace_atomically, write_all
 
 __all__ = [
@@ -230,7 +234,8 @@ class RunLog:
         except OSError as err:
             raise OutputError(f"{where}: cannot write it: {reason(err)}") from None
         try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            if fcntl is not None:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             os.close(fd)
             raise OutputError(
