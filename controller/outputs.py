@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import secrets
 import tempfile
 from collections.abc import Sequence
 from pathlib import Path
@@ -71,7 +72,10 @@ def replace_atomically(path: str | Path, data: bytes) -> None:
     """``path`` holds ``data`` whole, or keeps what it held: written to a temporary file in the
     same folder, synced, then renamed over it. OSError if that fails (the temporary is removed)."""
     out = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent)
+    # Not mkstemp: its files are 0600, and the rename would keep that; created so, the file
+    # gets the mode any new file of this user gets (the umask's), as a plain open() gives it.
+    tmp = out.parent / f".{out.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp"
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
     try:
         try:
             write_all(fd, data)

@@ -218,3 +218,11 @@ def test_a_full_disk_on_the_bus_stops_the_run_with_every_servo_released(tmp_path
     meta = json.loads(log.with_suffix(".csv.json").read_text())
     assert meta["ended"]["status"] == "fault"
     assert meta["rows"] == sum(1 for _ in log.open()) - 1
+
+
+def test_files_replaced_atomically_get_the_mode_of_any_new_file(tmp_path):
+    umask = os.umask(0o022)
+    os.umask(umask)
+    path = tmp_path / "run.csv.json"
+    replace_atomically(path, b"{}\n")
+    assert path.stat().st_mode & 0o777 == 0o666 & ~umask  # not mkstemp's 0600
