@@ -227,7 +227,10 @@ class RunLog:
         where = f"run log {self.path}"
         if self.path.is_dir():
             raise OutputError(f"{where}: expected a file, got a folder")
-        check_writable(self.path, "run log")  # the folder: made, and a probe file written
+        if not self.path.exists() or self.path.is_file():
+            # The folder: made, and a probe file written. (A device such as /dev/null is
+            # written itself, in a folder this user need not be able to write.)
+            check_writable(self.path, "run log")
         try:
             self._created = not self.path.exists()
             fd = os.open(self.path, os.O_WRONLY | os.O_CREAT, 0o644)
@@ -311,6 +314,8 @@ class RunLog:
                 self.begin()
 
     def _write_sidecar(self) -> None:
+        if not self._regular:  # a device or a pipe (/dev/null): nothing beside it is the run's
+            return
         text = json.dumps(_jsonable(self.meta), indent=2) + "\n"
         try:
             replace_atomically(self.sidecar, text.encode())

@@ -226,3 +226,10 @@ def test_files_replaced_atomically_get_the_mode_of_any_new_file(tmp_path):
     path = tmp_path / "run.csv.json"
     replace_atomically(path, b"{}\n")
     assert path.stat().st_mode & 0o777 == 0o666 & ~umask  # not mkstemp's 0600
+
+
+def test_a_log_to_dev_null_runs_and_leaves_nothing_beside_it(capsys, tour):
+    code, out, _ = _run(capsys, tour, "--log", os.devnull)
+    assert code == 0
+    assert out.rstrip().splitlines()[-1] == f"log: {os.devnull}"
+    assert not Path(os.devnull + ".json").exists()

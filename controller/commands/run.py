@@ -94,7 +94,8 @@ def handle(args: argparse.Namespace) -> int:
         f"plan): RMS {r.rms_err_deg:.3f}°, "
         f"max {r.max_err_deg:.3f}°, final {r.final_err_deg:.3f}°"
     )
-    print(f"log: {outcome.log} (+ {outcome.log.name}.json)")
+    sidecar = outcome.log.with_name(outcome.log.name + ".json")
+    print(f"log: {outcome.log}" + (f" (+ {sidecar.name})" if sidecar.is_file() else ""))
     for label, path in (("plot", outcome.plot), ("video", outcome.video)):
         if path is not None:
             print(f"{label}: {path}")
