@@ -62,6 +62,7 @@ __all__ = [
     "TrackingGuard",
     "execute",
     "servo_lag",
+    "summary_note",
     "summary_rows",
 ]
 
@@ -473,6 +474,17 @@ def _result(
     )
 
 
+def summary_note(result: RunResult) -> str:
+    """What the table's last columns mean, printed under it."""
+    rate = (result.ticks - 1) / result.duration if result.duration > 0 else 100.0
+    quantum = 360.0 / control_table.TICKS_PER_REV * rate
+    return (
+        "lock measure: |cos θ₂| at the segment's closest approach to gimbal lock (1 far, 0 "
+        "locked); peak joint speed: measured tick to tick, so at rest one encoder tick "
+        f"({360.0 / control_table.TICKS_PER_REV:.3f}°) reads as up to {quantum:.0f}°/s"
+    )
+
+
 def summary_rows(result: RunResult) -> list[list[str]]:
     """The per-segment table ``gimbal run`` prints (strings, header first)."""
     rows = [
@@ -499,7 +511,7 @@ def summary_rows(result: RunResult) -> list[list[str]]:
         rows.append(
             [
                 str(r.index),
-                label[:44],
+                label if len(label) <= 44 else label[:43] + "…",
                 f"{r.t1 - r.t0:.2f}",
                 f"{r.rms_err_deg:.3f}",
                 f"{r.max_err_deg:.3f}",

@@ -70,3 +70,27 @@ def test_every_reading_taken_is_logged(tmp_path, where, error):
     assert len(rows) == (STOP + 1 if where == "write" else STOP)
     assert [round(float(r[0]) / 0.01) for r in rows] == list(range(len(rows)))
     assert log.meta["ended"]["status"] == ("fault" if isinstance(error, Exception) else "stopped")
+
+
+def test_the_run_table_cuts_long_names_visibly_and_explains_its_columns():
+    from controller.loop import RunResult, SegmentReport, summary_note, summary_rows
+
+    report = SegmentReport(
+        index=0,
+        kind="move",
+        waypoints=(1,),
+        name="a name far too long to fit in the table's segment column",
+        t0=0.0,
+        t1=1.0,
+        rms_err_deg=0.1,
+        max_err_deg=0.2,
+        final_err_deg=0.1,
+        peak_joint_speed_deg_s=(10.0, 0.0, 0.0),
+        joint_speed_limit_deg_s=(120.0, 120.0, 120.0),
+        closest_lock=1.0,
+    )
+    result = RunResult("ok", 101, 1.0, 0.1, 0.2, 0.1, 0.0, 0, (report,))
+    label = summary_rows(result)[1][1]
+    assert len(label) == 44 and label.endswith("…")
+    note = summary_note(result)
+    assert "|cos θ₂|" in note and "up to 9°/s" in note  # 0.088° a tick at 100 Hz

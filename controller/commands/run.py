@@ -64,7 +64,7 @@ def handle(args: argparse.Namespace) -> int:
         from sim.render import choose_gl
 
         choose_gl()  # before anything imports mujoco: it picks its GL backend on import
-    from controller.loop import summary_rows
+    from controller.loop import summary_note, summary_rows
     from controller.session import run_tour
 
     options = bus_options(args)
@@ -89,6 +89,7 @@ def handle(args: argparse.Namespace) -> int:
     late = f", {r.late_ticks} late" if r.late_ticks else ""
     print(f"{len(outcome.trajectory.segments)} segments, {r.duration:.2f} s, {r.ticks} ticks{late}")
     print_table(summary_rows(r))
+    print(f"  ({summary_note(r)})")
     print(
         f"orientation error ({'payload' if args.backend == 'sim' else 'FK of the servos'} vs "
         f"plan): RMS {r.rms_err_deg:.3f}°, "
