@@ -15,6 +15,7 @@ from __future__ import annotations
 import io
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -22,9 +23,11 @@ from controller.errors import OutputError
 from controller.outputs import check_writable, reason, replace_atomically
 
 __all__ = [
+    "JOINT_STYLES",
     "PLOT_FORMATS",
     "plot_run",
     "read_log",
+    "run_figure",
 ]
 
 #: The file endings a plot can have (matplotlib picks the format from it).
@@ -39,18 +42,46 @@ def read_log(path: str | Path) -> dict[str, np.ndarray]:
     return {name: data[:, i] for i, name in enumerate(names) if i < data.shape[1]}
 
 
+#: How each joint's measured line is drawn: colour and dash, so that two joints at the same angle
+#: (a hold at zero) stay distinguishable.
+JOINT_STYLES = (("tab:orange", "--"), ("tab:cyan", "-."), ("tab:olive", ":"))
+
+
 def plot_run(
     log_path: str | Path,
     out_path: str | Path,
     limits_deg: Sequence[tuple[float, float]] | None = None,
     title: str | None = None,
     speed_limits_deg_s: Sequence[float] | None = None,
+    joint_names: Sequence[str] = ("outer", "middle", "inner"),
 ) -> Path:
     """Write a picture of the run in ``log_path`` (three panels, five with velocity and effort)
-    to ``out_path`` (.png, .svg or .pdf), whole or not at all; returns ``out_path``. Dotted
-    lines: the joints' ranges and speed limits where given. OutputError if it cannot be
-    written (naming the path and the system's reason)."""
+    to ``out_path`` (.png, .svg or .pdf), whole or not at all; returns ``out_path``. See
+    :func:`run_figure`. OutputError if it cannot be written (naming the path and the reason)."""
     out = check_writable(out_path, "plot", PLOT_FORMATS)
+    import matplotlib.pyplot as plt
+
+    fig = run_figure(log_path, limits_deg, title, speed_limits_deg_s, joint_names)
+    buffer = io.BytesIO()
+    fig.savefig(buffer, dpi=110, format=out.suffix[1:].lower())
+    plt.close(fig)
+    try:
+        replace_atomically(out, buffer.getvalue())
+    except OSError as err:
+        raise OutputError(f"plot {out}: cannot write it: {reason(err)}") from None
+    return out
+
+
+def run_figure(
+    log_path: str | Path,
+    limits_deg: Sequence[tuple[float, float]] | None = None,
+    title: str | None = None,
+    speed_limits_deg_s: Sequence[float] | None = None,
+    joint_names: Sequence[str] = ("outer", "middle", "inner"),
+) -> Any:
+    """The matplotlib figure of :func:`plot_run`. Dotted horizontal lines: the joints' ranges
+    and speed limits where given; thin vertical lines: where each segment of the plan begins,
+    numbered on the top panel as in the run table's first column."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -83,9 +114,11 @@ def plot_run(
     ax.set_ylim(bottom=0)
     ax.legend(fontsize=8, loc="upper right")
     ax = axes[2]
-    for j, colour in enumerate(("tab:orange", "tab:cyan", "tab:olive")):
+    for j, (colour, dash) in enumerate(JOINT_STYLES):
         ax.plot(t, log[f"plan_{j}"], color=colour, lw=2.5, alpha=0.35)
-        ax.plot(t, log[f"meas_{j}"], color=colour, lw=1.0, ls="--", label=f"joint {j + 1}")
+        ax.plot(
+            t, log[f"meas_{j}"], color=colour, lw=1.2, ls=dash, label=f"{joint_names[j]} ({j + 1})"
+        )
         if limits_deg is not None:
             lo, hi = limits_deg[j]
             ax.axhline(lo, color=colour, lw=0.6, ls=":")
@@ -95,10 +128,9 @@ def plot_run(
         ax.set_ylim(-span, span)
     ax.set_ylabel("joint angle [°]\n(planned, measured; dotted: limits)")
     ax.legend(fontsize=8, loc="upper right")
-    colours = ("tab:orange", "tab:cyan", "tab:olive")
     for ax, name in zip(axes[3:], extra, strict=True):
-        for j, colour in enumerate(colours):
-            ax.plot(t, log[f"{name}_{j}"], color=colour, lw=1.0, label=f"joint {j + 1}")
+        for j, (colour, dash) in enumerate(JOINT_STYLES):
+            ax.plot(t, log[f"{name}_{j}"], color=colour, lw=1.0, ls=dash, label=joint_names[j])
             if name == "vel" and speed_limits_deg_s is not None:
                 for v in (-speed_limits_deg_s[j], speed_limits_deg_s[j]):
                     ax.axhline(v, color=colour, lw=0.6, ls=":")
@@ -109,11 +141,20 @@ def plot_run(
         )
         ax.legend(fontsize=8, loc="upper right")
     axes[-1].set_xlabel("time [s]")
-    buffer = io.BytesIO()
-    fig.savefig(buffer, dpi=110, format=out.suffix[1:].lower())
-    plt.close(fig)
-    try:
-        replace_atomically(out, buffer.getvalue())
-    except OSError as err:
-        raise OutputError(f"plot {out}: cannot write it: {reason(err)}") from None
-    return out
+    # Where each segment begins: the plan's waypoints on the time axis.
+    segment = log["segment"].astype(int)
+    starts = np.flatnonzero(np.diff(segment)) + 1
+    for ax in axes:
+        for k in starts:
+            ax.axvline(t[k], color="0.8", lw=0.6, zorder=0, gid="segment-start")
+    for k in starts:
+        axes[0].annotate(
+            str(segment[k]),
+            (t[k], 1.0),
+            xycoords=("data", "axes fraction"),
+            fontsize=6,
+            color="0.4",
+            ha="left",
+            va="top",
+        )
+    return fig

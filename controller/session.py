@@ -155,6 +155,7 @@ def run_tour(
             limits,
             title=the_tour.name or stem,
             speed_limits_deg_s=speeds,  # type: ignore[arg-type]
+            joint_names=[j.name for j in cfg.joints],
         )
     return Outcome(result, trajectory, log_path, plot_path, Path(video) if video else None)
 

@@ -16,6 +16,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from controller.cli import main
@@ -233,3 +234,25 @@ def test_a_log_to_dev_null_runs_and_leaves_nothing_beside_it(capsys, tour):
     assert code == 0
     assert out.rstrip().splitlines()[-1] == f"log: {os.devnull}"
     assert not Path(os.devnull + ".json").exists()
+
+
+def test_the_run_picture_names_the_joints_marks_the_segments_and_keeps_joints_apart(
+    tmp_path, capsys
+):
+    from controller.plots import run_figure
+
+    log = tmp_path / "run.csv"
+    code, _, _ = _run(capsys, BASIC, "--log", str(log))
+    assert code == 0
+    fig = run_figure(log)
+    joints = fig.axes[2]
+    labels = [text.get_text() for text in joints.get_legend().get_texts()]
+    assert labels == ["outer (1)", "middle (2)", "inner (3)"]
+    measured = [line for line in joints.get_lines() if line.get_label() in labels]
+    assert len({line.get_linestyle() for line in measured}) == 3  # apart where they coincide
+    segments = np.loadtxt(log, delimiter=",", skiprows=1, usecols=COLUMNS.index("segment"))
+    starts = int(np.count_nonzero(np.diff(segments)))
+    assert starts == 12  # 13 segments in the basic tour
+    marks = [line for line in fig.axes[0].get_lines() if line.get_gid() == "segment-start"]
+    assert len(marks) == starts
+    assert len(fig.axes[0].texts) == starts  # numbered as in the run table
