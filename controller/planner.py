@@ -15,6 +15,11 @@ and acceleration limits, with the joint rates taken from the IK along the path
 (``controller.timing``): near gimbal lock it slows down. In ``smooth`` mode the waypoints between
 two holds are joined by one C² spline (``controller.so3_spline``) traversed without stopping.
 
+Each turn is the one the tour wrote (from the previous target, with the sign it was written
+with, to this one: its axis, angle and, with ``shortest = false``, its direction), started where
+the plan already is: the planned quaternion is continuous on S³ across waypoints, never jumping
+from q to −q where the tour wrote the next target with the other sign.
+
 Everything is planned (and so validated: reachability, limits, durations) before the
 trajectory is returned; the control loop only samples it.
 """
@@ -420,15 +425,24 @@ def _move(
     return grid, _timed(grid, limits, where)
 
 
+def _from(path: SlerpPath, q_at: Quat) -> SlerpPath:
+    """``path``'s turn (its world axis and angle) started from ``q_at``, the same orientation
+    as its start (±): the plan's quaternion then stays continuous on S³ from one waypoint to
+    the next, whatever sign the tour wrote each target with."""
+    return SlerpPath(q_at, path.axis, path.length)
+
+
 def _choose_half_turn(
-    path: SlerpPath, q_prev: Quat, wp: Any, gimbal: Gimbal, near: Array, where: str
+    path: SlerpPath, q_prev: Quat, wp: Any, gimbal: Gimbal, near: Array, where: str, q_at: Quat
 ) -> tuple[SlerpPath, PathGrid]:
     """A move of exactly 180° is as short either way round: take the one the joints can
     follow, and of two, the one that ends nearer the zero pose (so repeated half turns do not
-    wind a joint up to its limit)."""
+    wind a joint up to its limit). Both turns are the written ones (from ``q_prev`` to ±q as
+    the tour gave them) started from ``q_at``, where the plan is."""
     if not (wp.shortest and abs(path.length - math.pi) < 1e-9):
-        return path, _sampled(path, gimbal, near, where)
-    other = SlerpPath.between(q_prev, tuple(-c for c in wp.q), shortest=False)
+        return _from(path, q_at), _sampled(_from(path, q_at), gimbal, near, where)
+    path = _from(path, q_at)
+    other = _from(SlerpPath.between(q_prev, tuple(-c for c in wp.q), shortest=False), q_at)
     options = []
     error: Exception | None = None
     for candidate in (path, other):
@@ -465,23 +479,38 @@ def _plan_slerp(
 ) -> list[Segment]:
     segments: list[Segment] = []
     t = 0.0
+    # Each turn is the one written, from the previous target as written (q_prev) to this one:
+    # its axis and angle, and so its direction with shortest = false, are the tour's. It starts
+    # where the plan is (q_at: the last move's end, ± the target written before it), so the
+    # planned quaternion is continuous on S³ across waypoints.
     q_prev: Quat = start_q
+    q_at: Quat = start_q
     for wp in tour.waypoints:
         where = _where(tour, wp.index, wp.name)
         if wp.joints is not None:
             q_prev, theta, t = _joint_move(segments, t, wp, limits, gimbal, theta, where)
+            q_at = q_prev
             continue
         assert wp.q is not None  # an orientation waypoint
-        path = SlerpPath.between(q_prev, wp.q, wp.shortest)
+        # Where the plan is, as the sign the tour wrote the previous target with: the turn from
+        # there to this target is the written one, and it ends exactly on the target's pose
+        # (also after a "no motion" waypoint, which leaves the plan a hair from what it wrote).
+        q_from = (
+            q_at
+            if sum(a * b for a, b in zip(q_at, q_prev, strict=True)) >= 0
+            else (tuple(-c for c in q_at))
+        )
+        path = SlerpPath.between(q_from, wp.q, wp.shortest)
         if path.length > _NO_MOTION:
             try:
-                path, grid = _choose_half_turn(path, q_prev, wp, gimbal, theta, where)
+                path, grid = _choose_half_turn(path, q_from, wp, gimbal, theta, where, q_at)
             except UnreachableError as err:
                 raise UnreachableError(f"{err}{_joint_space_hint(wp.q, gimbal, theta)}") from None
             law = _timed(grid, limits, where)
             law = _with_duration(law, grid, limits, wp.duration, where)
             theta = grid.theta[-1]
             q_end: Quat = tuple(grid.q[-1].tolist())  # type: ignore[assignment]
+            q_at = q_end
             segments.append(
                 Segment(
                     "move",
@@ -500,13 +529,11 @@ def _plan_slerp(
             t += law.duration
         elif wp.duration:
             # No motion, but the tour asked for time: wait it out at the pose.
-            segments.append(_hold(t, wp.duration, wp.index, wp.name, q_prev, theta, gimbal))
+            segments.append(_hold(t, wp.duration, wp.index, wp.name, q_at, theta, gimbal))
             t += wp.duration
         q_prev = wp.q
         if wp.hold > 0:
-            segments.append(
-                _hold(t, wp.hold, wp.index, wp.name, _end_q(segments, q_prev), theta, gimbal)
-            )
+            segments.append(_hold(t, wp.hold, wp.index, wp.name, q_at, theta, gimbal))
             t += wp.hold
     return segments
 

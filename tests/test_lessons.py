@@ -286,3 +286,15 @@ def test_the_exp_log_slip_shows_the_other_way_round(results: dict[str, LessonRes
     shown = [float(v) for v in re.findall(r"[-+]\d+\.\d", line.split("200°}) = ")[1])[:3]]
     n = np.array([0.0, 1.0, 1.0]) / np.sqrt(2)
     np.testing.assert_allclose(shown, -160 * n, atol=0.06)  # 160° about −n̂, to the digit shown
+
+
+def test_double_cover_plans_a_quaternion_continuous_on_s3(results: dict[str, LessonResult]) -> None:
+    """Its picture labels the planned w "continuous on S³": no jump from −1 to +1 at an absolute
+    waypoint (the plan takes each target's sign from where it is)."""
+    from controller.plots import read_log
+
+    log = read_log(results["double-cover"].log)
+    plan = np.stack([log[f"plan_{c}"] for c in "wxyz"], axis=1)
+    step = np.abs(np.diff(plan, axis=0)).max()
+    assert step < 0.05, f"the planned quaternion jumps by {step:.3f} in one tick"
+    assert plan[:, 0].min() < -0.99  # and it does reach −1 (a full turn) on the way

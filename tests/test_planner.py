@@ -174,12 +174,26 @@ def test_moves_match_slerp_at_the_same_path_fraction(shipped) -> None:
 def test_every_waypoint_is_hit_at_its_segment_end(shipped) -> None:
     tour, traj = shipped
     by_index = {wp.index: wp for wp in tour.waypoints}
+    moved = {seg.waypoints[-1] for seg in traj.segments if seg.kind == "move"}
     for seg in traj.segments:
         wp = by_index[seg.waypoints[-1]]
+        # A waypoint less than the planner's "no motion" (1e-6 rad) from the pose before it (the
+        # same pose written with fewer digits) is held where the plan already is, not snapped.
+        tolerance = 1e-9 if wp.index in moved else 1e-6
         for q in (traj.sample([seg.t1]).q[0], traj.at(seg.t1).q):
-            assert geodesic_angle(q, wp.q) < 1e-9, f"waypoint {wp.index} at t = {seg.t1}"
+            assert geodesic_angle(q, wp.q) < tolerance, f"waypoint {wp.index} at t = {seg.t1}"
     # Every waypoint has a segment (a move or, for no motion, its hold).
     assert {i for seg in traj.segments for i in seg.waypoints} == set(by_index)
+
+
+def test_the_planned_quaternion_is_continuous_on_s3_across_waypoints(shipped) -> None:
+    """Each target's sign comes from where the plan is, not from how the tour wrote it: the
+    planned q never jumps to −q between segments (the double-cover lesson plots it)."""
+    _, traj = shipped
+    for before, after in zip(traj.segments, traj.segments[1:], strict=False):
+        end = traj.sample([before.t1 - 1e-9]).q[0]
+        start = traj.sample([after.t0 + 1e-9]).q[0]
+        assert np.abs(end - start).max() < 1e-6, f"a jump at t = {after.t0}"
 
 
 def test_holds_are_still(shipped) -> None:
