@@ -404,11 +404,12 @@ def test_ring_turned_by_hand_stops_a_dynamixel_run(
     assert [round(r["t"] / PERIOD) for r in rows] == list(range(len(rows)))
     assert joint_errors(rows[-1])[0] > 10
     assert all(max(joint_errors(r)) <= 10 for r in rows[:-1])
-    # Held where they stood: the last goal each servo got is the position its last reading
-    # returned (the hold reads, then writes that). Not the position when the goal arrives: the
-    # outer ring, still pushed, moves on meanwhile, by however long a loaded host takes (2.5°
-    # seen with both cores busy).
+    # Held where they stood: the last goal each servo got is a position it passed through
+    # between the hold's read (its request's arrival) and the goal's arrival: the hold reads,
+    # then writes what it read. The outer ring, still pushed, moves on meanwhile, by however
+    # long a loaded host takes (2.5° seen with both cores busy), so no fixed bound will do.
     for i in (1, 2, 3):
         last = emu.events("goal", i)[-1]
         read = [e for e in emu.events("hw_read", i) if e.t <= last.t][-1]
-        assert abs(last.value - read.present) <= 2, (last, read)
+        lo, hi = sorted((read.present, last.present))
+        assert lo - 2 <= last.value <= hi + 2, (last, read)
