@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from controller import scalar
 from controller.dynamixel import control_table
 from controller.errors import ConfigError
 from controller.gimbal import Gimbal
@@ -311,11 +312,10 @@ def _positive(value: Any, where: str, key: str, what: str) -> float:
 
 def _unit(axis: tuple[float, ...], where: str) -> tuple[float, float, float]:
     """A joint axis scaled to unit length (as tours accept any non-zero axis)."""
-    scale = max(abs(c) for c in axis)  # first: the squares of [1e200, 0, 0] overflow
-    if scale == 0:
+    length = scalar.length(axis)  # no overflow: the squares of [1e200, 0, 0] would
+    if length == 0:
         raise ConfigError(f"{where}: key 'axis': expected a non-zero 3-vector, got [0, 0, 0]")
-    length = math.sqrt(sum((c / scale) ** 2 for c in axis))
-    x, y, z = (c / scale / length for c in axis)
+    x, y, z = (c / length for c in axis)
     return (x, y, z)
 
 

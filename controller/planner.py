@@ -511,21 +511,7 @@ def _plan_slerp(
             theta = grid.theta[-1]
             q_end: Quat = tuple(grid.q[-1].tolist())  # type: ignore[assignment]
             q_at = q_end
-            segments.append(
-                Segment(
-                    "move",
-                    t,
-                    t + law.duration,
-                    (wp.index,),
-                    wp.name,
-                    q_end,
-                    tuple(theta.tolist()),
-                    path,
-                    law,
-                    grid,
-                    law.usage or usage_of(law, grid, limits),  # type: ignore[arg-type]
-                )
-            )
+            segments.append(_move_segment(t, wp, q_end, theta, path, law, grid, limits))
             t += law.duration
         elif wp.duration:
             # No motion, but the tour asked for time: wait it out at the pose.
@@ -536,6 +522,32 @@ def _plan_slerp(
             segments.append(_hold(t, wp.hold, wp.index, wp.name, q_at, theta, gimbal))
             t += wp.hold
     return segments
+
+
+def _move_segment(
+    t: float,
+    wp: Any,
+    q_end: Quat,
+    joints_end: Array,
+    path: Any,
+    law: TimeLaw,
+    grid: PathGrid,
+    limits: MotionLimits,
+) -> Segment:
+    """The move into waypoint ``wp`` starting at ``t``, along ``path`` timed by ``law``."""
+    return Segment(
+        "move",
+        t,
+        t + law.duration,
+        (wp.index,),
+        wp.name,
+        q_end,
+        tuple(joints_end.tolist()),  # type: ignore[arg-type]
+        path,
+        law,
+        grid,
+        law.usage or usage_of(law, grid, limits),
+    )
 
 
 def _joint_space_hint(q: Quat, gimbal: Gimbal, near: Array) -> str:
@@ -573,21 +585,7 @@ def _joint_move(
     if path.length > _NO_MOTION:
         grid = joint_grid(path, gimbal)
         law = _with_duration(_timed(grid, limits, where), grid, limits, wp.duration, where)
-        segments.append(
-            Segment(
-                "move",
-                t,
-                t + law.duration,
-                (wp.index,),
-                wp.name,
-                q_end,
-                tuple(target.tolist()),  # type: ignore[arg-type]
-                path,
-                law,
-                grid,
-                law.usage or usage_of(law, grid, limits),
-            )
-        )
+        segments.append(_move_segment(t, wp, q_end, target, path, law, grid, limits))
         t += law.duration
     elif wp.duration:
         segments.append(_hold(t, wp.duration, wp.index, wp.name, q_end, target, gimbal))

@@ -15,6 +15,7 @@ anything, and a control tick needs a handful of these.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 __all__ = [
     "Quat",
@@ -36,6 +37,13 @@ _PI = math.pi
 _LOCK_HALF_COS = 0.5 * math.sin(1e-7)
 # Module-level names: a global lookup is cheaper than math.<attr> on every call of the hot path.
 _atan2, _hypot = math.atan2, math.hypot
+
+
+def length(v: Sequence[float]) -> float:
+    """|v| without overflow or underflow of the squares (scaled by the largest element first):
+    [1e308, 1e308, 0] and [1e-200, 0, 0] have lengths, as a file may write them."""
+    scale = max((abs(c) for c in v), default=0.0)
+    return scale * math.sqrt(sum((c / scale) ** 2 for c in v)) if scale > 0 else 0.0
 
 
 def mul(a: Quat, b: Quat) -> Quat:

@@ -78,6 +78,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from controller import quaternion as quat
+from controller import scalar
 from controller import toml_fields as fields
 from controller.errors import ConfigError
 from controller.toml_fields import loads_toml, read_toml
@@ -308,7 +309,7 @@ def _read_orientation(
     angle = f"an angle in degrees, within ±{MAX_ANGLE_DEG:g}"
     if form == "quat":
         q = np.array(fields.vector(value, 4, where, "quat", "a quaternion [w, x, y, z]"))
-        n = _norm(q)
+        n = scalar.length(q)
         if n == 0:
             raise fields.error(
                 where, "quat", "a unit quaternion [w, x, y, z]", "the zero quaternion"
@@ -332,7 +333,7 @@ def _read_orientation(
         axis = np.array(
             fields.vector(aa["axis"], 3, where, "axis_angle.axis", "a non-zero 3-vector")
         )
-        length = _norm(axis)
+        length = scalar.length(axis)
         if not length:
             raise fields.error(
                 where, "axis_angle.axis", "a non-zero 3-vector", fields.show(aa["axis"])
@@ -347,7 +348,7 @@ def _read_orientation(
         r = np.array(
             fields.vector(value, 3, where, "rotvec_deg", "a rotation vector [x, y, z] in degrees")
         )
-        written = _norm(r)
+        written = scalar.length(r)
         if written > MAX_ANGLE_DEG:
             raise fields.error(
                 where,
@@ -392,12 +393,6 @@ def _read_orientation(
     if not np.isfinite(q).all():  # the checks above should make this impossible; if not, say where
         raise fields.error(where, form, "an orientation", f"{fields.show(value)} (not finite)")
     return q, form, written
-
-
-def _norm(v: NDArray[np.float64]) -> float:
-    """|v| without overflow or underflow of the squares (scaled by the largest element)."""
-    scale = float(np.abs(v).max())
-    return scale * float(np.linalg.norm(v / scale)) if scale > 0 else 0.0
 
 
 def orientation_from_table(table: Mapping[str, Any], where: str, relative: bool = False) -> Quat:

@@ -229,3 +229,19 @@ def test_scalar_rotate_and_axis_angle_on_random_batch(rng):
     np.testing.assert_allclose(got, Rotation.from_quat(to_scipy(q)).apply(v), atol=1e-14)
     qa = np.array([scalar.from_axis_angle(tup(a), b) for a, b in zip(n, th, strict=True)])
     np.testing.assert_allclose(qa, quat.from_axis_angle(n, th), atol=3e-16)
+
+
+@pytest.mark.parametrize(
+    "v, expected",
+    [
+        ((3.0, 4.0, 0.0), 5.0),
+        ((1e308, 1e308, 0.0), 1e308 * math.sqrt(2)),
+        ((1e-200, 0.0, 0.0), 1e-200),
+        ((0.0, 0.0, 0.0), 0.0),
+        ((1.0, -2.0, 2.0, 4.0), 5.0),
+    ],
+)
+def test_length_scales_first_so_squares_never_overflow_or_vanish(v, expected):
+    assert scalar.length(v) == pytest.approx(expected, rel=1e-15)
+    if 1e-150 < max(abs(c) for c in v) < 1e150:  # where numpy's own sum of squares is exact
+        assert scalar.length(v) == pytest.approx(float(np.linalg.norm(v)), rel=1e-15)
