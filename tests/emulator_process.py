@@ -18,7 +18,6 @@ import contextlib
 import json
 import os
 import queue
-import shutil
 import signal
 import subprocess
 import sys
@@ -28,24 +27,9 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any, Self
 
+from sim.emulator.priority import as_hardware
+
 ROOT = Path(__file__).resolve().parent.parent
-
-
-#: How much more CPU the emulator gets than a process of default priority (``nice`` steps).
-PRIORITY_BOOST = 10
-
-
-def _as_hardware(command: list[str]) -> list[str]:
-    """``command`` at a higher CPU priority where this user may raise one (root; CI runs as
-    root), through ``nice`` so that every thread of the emulator has it. Servos are hardware of
-    their own and never wait for a core: an emulator starved by a loaded machine applies goals
-    late and answers late, its servos fall behind the plan, and the host's guards rightly stop
-    the run (seen: 5 of 9 SIGTERM runs with both cores kept busy), which says nothing of the
-    host under test. Elsewhere it runs as it is."""
-    nice = shutil.which("nice")
-    if nice is None or not hasattr(os, "geteuid") or os.geteuid() != 0:
-        return command
-    return [nice, "-n", str(-PRIORITY_BOOST), *command]
 
 
 class EmulatorProcessError(RuntimeError):
@@ -82,7 +66,7 @@ class EmulatorProcess:
 
     def __enter__(self) -> Self:
         self._proc = subprocess.Popen(
-            _as_hardware(self.args),
+            as_hardware(self.args),
             cwd=self.cwd,
             stdin=subprocess.PIPE,
             stdout=subprocess.PIPE,

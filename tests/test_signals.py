@@ -114,3 +114,35 @@ def test_a_pause_without_keep_alive_trips_the_watchdog_and_is_named(tmp_path):
         time.sleep(0.4)
         with pytest.raises(CommunicationError, match=r"Bus Watchdog tripped.*sent nothing for"):
             b.tick()
+
+
+@pytest.mark.watchdog
+def test_a_stall_before_a_pause_is_named_when_the_pause_ends(tmp_path):
+    """The host stalls just before a person's pause (the watchdog trips), then the heartbeat
+    runs and the line is busy again: the end of the pause still finds the trip and names it,
+    instead of the next move's goal being refused with a bare Data Range Error."""
+    from controller.errors import CommunicationError
+
+    cfg = load_config(GIMBAL_TOML)
+    with EmulatorProcess([]) as emu, DynamixelBackend(cfg, 0.01, port=emu.port) as b:
+        b.enable_torque()
+        time.sleep(0.4)  # the stall: nothing sent for 4 watchdog times
+        with pytest.raises(CommunicationError, match=r"servo 1 \(outer\): the Bus Watchdog trip"):
+            with b.keep_alive():
+                time.sleep(0.15)  # heartbeats: the last traffic is recent at the end
+        assert emu.command("state")["servos"]["1"]["bus_watchdog"] == -1
+
+
+@pytest.mark.watchdog
+def test_a_goal_refused_by_a_tripped_watchdog_is_named_as_a_stall(tmp_path):
+    """Torque on again (the next move of `gimbal live`) after the watchdog tripped: the servo
+    refuses Goal Position with Data Range Error; the error says why (the host's silence)."""
+    from controller.errors import CommunicationError
+
+    cfg = load_config(GIMBAL_TOML)
+    with EmulatorProcess([]) as emu, DynamixelBackend(cfg, 0.01, port=emu.port) as b:
+        b.enable_torque()
+        time.sleep(0.4)
+        b.read()  # traffic again: the silence alone no longer tells
+        with pytest.raises(CommunicationError, match=r"the Bus Watchdog tripped.*refuses goals"):
+            b.enable_torque()

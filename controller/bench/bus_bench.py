@@ -44,6 +44,7 @@ from controller.loop import execute
 from controller.planner import plan
 from controller.runlog import RunLog
 from controller.tour import Tour, Waypoint
+from sim.emulator.priority import as_hardware
 
 IDS = (1, 2, 3)
 ADDR_GOAL, ADDR_PRESENT = 116, 132
@@ -153,11 +154,14 @@ def emulator(baudrate: int) -> Iterator[str]:
     With two or more cores the emulator gets the last one and this process the others, for as
     long as the emulator runs: servos are hardware of their own, and left to the scheduler the
     two busy-waiting processes now and then share a core, which makes a whole run ~1.5x slower
-    (per-run medians of 600 or 1000 µs a cycle at 4 Mbps, either loop, at random)."""
+    (per-run medians of 600 or 1000 µs a cycle at 4 Mbps, either loop, at random). It runs at
+    the priority of hardware where allowed (:func:`sim.emulator.priority.as_hardware`): on that
+    core it still shares the machine with whatever else runs there."""
     cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
     servo_core = {cpus[-1]} if len(cpus) >= 2 else None
+    command = [sys.executable, "-m", "sim.emulator", "--wire-timing", "--baud", str(baudrate)]
     proc = subprocess.Popen(
-        [sys.executable, "-m", "sim.emulator", "--wire-timing", "--baud", str(baudrate)],
+        as_hardware(command),
         stdout=subprocess.PIPE,
         text=True,
         preexec_fn=(lambda: os.sched_setaffinity(0, servo_core)) if servo_core else None,

@@ -620,7 +620,11 @@ class DynamixelBackend:
                     f"range_deg in {self.cfg.source}; torque stays off: turn the joint by hand "
                     "into its range and run again"
                 )
-            self.bus.write(j.id, j.spec, "Goal_Position", goal, j.label)
+            try:
+                self.bus.write(j.id, j.spec, "Goal_Position", goal, j.label)
+            except CommunicationError:
+                self._check_watchdog(force=True)  # a tripped watchdog refuses goals: say so
+                raise
             self._goal[j.id] = goal
         # Armed first, and each servo counted as holding before its torque write: a write that
         # fails half-way (a lost acknowledgement) must still leave the stop path releasing
@@ -795,11 +799,14 @@ class DynamixelBackend:
         seen: list[GimbalError] = []
 
         def beat() -> None:
-            while not stop.wait(self._watchdog_s / 3):
+            # At once first: the last traffic may be a while ago (the end of a move, a print).
+            while True:
                 try:
                     self._read_state()
                 except GimbalError as err:
                     seen.append(err)
+                    return
+                if stop.wait(self._watchdog_s / 3):
                     return
 
         thread = threading.Thread(target=beat, name="dxl-heartbeat", daemon=True)
@@ -811,7 +818,9 @@ class DynamixelBackend:
             thread.join()
         if seen:
             raise seen[0]
-        self._check_watchdog()  # the heartbeat thread may have been starved of the CPU
+        # The heartbeat thread may have been starved of the CPU at any moment of the pause:
+        # ask the servos (three reads after a person's pause cost nothing).
+        self._check_watchdog(force=True)
 
     # -- readings and checks ---------------------------------------------------------------
 
@@ -893,22 +902,28 @@ class DynamixelBackend:
         )
         return int.from_bytes(mapped, "little") != self._block[0]
 
-    def _check_watchdog(self) -> None:
-        """After a silence longer than the watchdog time, ask whether it tripped: then the
-        servos stopped and refuse goals, and the run cannot go on."""
+    def _check_watchdog(self, force: bool = False) -> None:
+        """After a silence longer than the watchdog time (or with ``force``: after a pause, a
+        refused goal), ask whether it tripped: then the servos stopped and refuse goals, and
+        the run cannot go on."""
         if not self._armed:
             return
         silence = time.monotonic() - self.bus.last_traffic
-        if silence < 0.8 * self._watchdog_s:
+        if silence < 0.8 * self._watchdog_s and not force:
             return
         for j in self.joints:
             value, _ = self.bus.read(j.id, j.spec, "Bus_Watchdog", j.label)
             if value == ct.WATCHDOG_TRIPPED:
+                when = (
+                    f"this host sent nothing for {silence * 1e3:.0f} ms"
+                    if silence >= self._watchdog_s
+                    else "this host went silent for longer than that"
+                )
                 raise CommunicationError(
-                    f"{j.label}: the Bus Watchdog tripped: this host sent nothing for "
-                    f"{silence * 1e3:.0f} ms (limit {self._watchdog_s * 1e3:.0f} ms), so the servo "
-                    "stopped and refuses goals; run again (connecting clears it); if it recurs, "
-                    "lower --rate or find what stalls the host"
+                    f"{j.label}: the Bus Watchdog tripped: {when} (limit "
+                    f"{self._watchdog_s * 1e3:.0f} ms), so the servo stopped and refuses goals; "
+                    "run again (connecting clears it); if it recurs, lower --rate or find what "
+                    "stalls the host"
                 )
 
     def _implausible(self, state: Mapping[int, _Reading]) -> tuple[ServoJoint, float] | None:
