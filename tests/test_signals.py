@@ -127,9 +127,9 @@ def test_a_stall_before_a_pause_is_named_when_the_pause_ends(tmp_path):
     with EmulatorProcess([]) as emu, DynamixelBackend(cfg, 0.01, port=emu.port) as b:
         b.enable_torque()
         time.sleep(0.4)  # the stall: nothing sent for 4 watchdog times
-        with pytest.raises(CommunicationError, match=r"servo 1 \(outer\): the Bus Watchdog trip"):
-            with b.keep_alive():
-                time.sleep(0.15)  # heartbeats: the last traffic is recent at the end
+        tripped = r"servo 1 \(outer\): the Bus Watchdog trip"
+        with pytest.raises(CommunicationError, match=tripped), b.keep_alive():
+            time.sleep(0.15)  # heartbeats: the last traffic is recent at the end
         assert emu.command("state")["servos"]["1"]["bus_watchdog"] == -1
 
 
