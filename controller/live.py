@@ -44,7 +44,7 @@ from controller.errors import ConfigError, GimbalError
 from controller.loop import TrackingGuard, execute
 from controller.planner import plan
 from controller.registry import open_backend
-from controller.session import lead_for, watch
+from controller.session import lead_for, overlay_hook, watch
 from controller.tour import FRAMES, parse_elementary, parse_tour
 
 __all__ = ["HELP", "Live", "LiveError"]
@@ -122,6 +122,16 @@ class Live:
             cfg = self.cfg
             device = open_backend(self.backend_name, cfg, 1.0 / cfg.rate_hz, **self._options)
             self._device = self._stack.enter_context(device)
+            if isinstance(self._web, dict):
+                # One view for the whole session, so that each move can fill its overlay.
+                from sim.model import load_gimbal
+                from sim.web_view import WebView
+
+                shown = getattr(self._device, "model", None)
+                if shown is None:
+                    shown = load_gimbal(cfg.servo_models).model
+                data = getattr(self._device, "data", None)
+                self._web = self._stack.enter_context(WebView(shown, data, **self._web))
             self._on_tick = watch(self._stack, self._device, cfg, web=self._web)
             q = cfg.gimbal().forward(self._device.read().position)
             self.target = _Target(tuple(float(c) for c in q), ())  # type: ignore[arg-type]
@@ -273,6 +283,17 @@ class Live:
             )
         except GimbalError as err:
             raise LiveError(_live_words(str(err).replace(": waypoint 1", ""))) from None
+        on_tick = self._on_tick
+        if self._web is not None:
+            self._web.set_label(f"live: {words}")
+            show = overlay_hook(self._web, trajectory, cfg)
+            watched = on_tick
+
+            def on_tick(state: Any) -> None:
+                if watched is not None:
+                    watched(state)
+                show(state)
+
         result = execute(
             trajectory,
             self._device,
@@ -280,7 +301,7 @@ class Live:
             None,
             lead_for(cfg, self.backend_name, self._device.supply_voltages),
             self.settle,
-            on_tick=self._on_tick,
+            on_tick=on_tick,
             tracking=TrackingGuard.from_config(cfg),
         )
         if undo:

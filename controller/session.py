@@ -30,8 +30,10 @@ from controller.runlog import RunLog
 from controller.tour import Tour, load_tour
 
 __all__ = [
+    "OVERLAY_PERIOD_S",
     "Outcome",
     "lead_for",
+    "overlay_hook",
     "run_tour",
     "watch",
 ]
@@ -210,6 +212,10 @@ def watch(
             calls.append(lambda state: page.mirror(state.position))
         if trajectory is not None:
             calls.append(_step_labeller(page, trajectory, title))
+            calls.append(overlay_hook(page, trajectory, cfg))
+        if page.wait:
+            with device.keep_alive():  # on hardware: the bus stays alive while nobody watches
+                page.wait_for_browser()
     if not calls:
         return None
 
@@ -234,10 +240,56 @@ def _step_labeller(
             shown[0] = i
             seg = trajectory.segments[i]
             where = f"waypoint {','.join(map(str, seg.waypoints))}" if seg.waypoints else ""
-            verb = "→" if seg.kind == "move" else "hold"
+            verb = "->" if seg.kind == "move" else "hold"
             page.set_label(f"{prefix}{verb} {seg.name or where}".strip())
 
     return label
+
+
+#: How often [s of run time] the overlay's numbers change: a person reads ~10 updates a second.
+OVERLAY_PERIOD_S = 0.1
+
+
+def overlay_hook(
+    page: Any, trajectory: Trajectory, cfg: GimbalConfig
+) -> Callable[[JointState], None]:
+    """A hook that fills the web view's overlay: run time, the step, the planned q and its ZYX
+    angles, the measured joint angles, and the orientation error (the payload's on the model,
+    FK of the servos on hardware) against the plan."""
+    from controller import quaternion as quat
+    from controller import scalar
+
+    forward = cfg.gimbal().forward_one
+    names = [j.name for j in cfg.joints]
+    n = len(trajectory.segments)
+    due = [-math.inf]
+
+    def show(state: JointState) -> None:
+        if state.t < due[0] and state.t >= due[0] - OVERLAY_PERIOD_S:
+            return  # (a new run's clock starts at 0 again: shown at once)
+        due[0] = state.t + OVERLAY_PERIOD_S
+        tick = trajectory.at(state.t)
+        seg = trajectory.segments[tick.segment]
+        where = f"waypoint {','.join(map(str, seg.waypoints))}" if seg.waypoints else "the start"
+        step = f"{'move to' if seg.kind == 'move' else 'hold at'} {seg.name or where}"
+        achieved = state.payload if state.payload is not None else forward(state.position)
+        error = math.degrees(scalar.angle(tick.q, achieved))
+        yaw, pitch, roll = (math.degrees(a) for a in quat.to_euler(tick.q, "ZYX"))
+        joints = ", ".join(
+            f"{name} {math.degrees(a):.1f}°" for name, a in zip(names, state.position, strict=True)
+        )
+        w, x, y, z = tick.q
+        page.set_overlay(
+            [
+                f"t = {state.t:.2f} s    step {tick.segment + 1} of {n}: {step}",
+                f"q planned = [{w:.4f}, {x:.4f}, {y:.4f}, {z:.4f}]",
+                f"ZYX: yaw {yaw:.1f}°, pitch {pitch:.1f}°, roll {roll:.1f}°",
+                f"joints: {joints}",
+                f"error: {error:.2f}° ({'payload' if state.payload is not None else 'FK'} vs plan)",
+            ]
+        )
+
+    return show
 
 
 def _check_video_format(video: str | Path) -> None:

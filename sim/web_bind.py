@@ -39,6 +39,8 @@ from controller.errors import ConfigError
 __all__ = [
     "START_TIMEOUT",
     "bind_socket",
+    "browsers",
+    "interface_addresses",
     "launch_bound",
     "parse_host",
 ]
@@ -79,6 +81,10 @@ def _modules() -> tuple[Any, Any, Any]:
             problems.append(f"web_server.{name} is gone")
     if not callable(getattr(launch_web, "launch", None)):
         problems.append("launch_web.launch is gone")
+    if not isinstance(getattr(web_server.WebServer, "viewer_count", None), property):
+        problems.append("web_server.WebServer.viewer_count is gone")
+    elif "self._web_server = web_server.WebServer(" not in inspect.getsource(web_viewer.WebViewer):
+        problems.append("WebViewer no longer keeps its server as _web_server")
     if problems:
         raise ConfigError(_CHANGED.format(version=__version__, what="; ".join(problems)))
     return launch_web, web_viewer, web_server
@@ -99,6 +105,72 @@ def parse_host(host: str) -> str:
             f"--web-host: expected an IP address of this machine such as 127.0.0.1 (this "
             f"machine only), 192.168.1.20 (one network) or 0.0.0.0 (every interface), got {host!r}"
         ) from None
+
+
+def browsers(viewer: Any) -> int:
+    """How many browsers receive the view's state (the controlling one and the spectators):
+    the server's own count, ``WebViewer._web_server.viewer_count`` (checked by
+    :func:`launch_bound`); 0 before the viewer has started or after it stopped."""
+    server = getattr(viewer, "_web_server", None)
+    return int(server.viewer_count) if server is not None else 0
+
+
+def interface_addresses(ipv6: bool = False) -> list[str]:
+    """This machine's addresses on its network interfaces, as other machines reach it:
+    loopback and link-local left out; IPv4 first, then global IPv6 if ``ipv6``.
+
+    Linux: each interface's IPv4 address (``SIOCGIFADDR``) and ``/proc/net/if_inet6``. Elsewhere:
+    the host name's addresses and the source address of the default route (a UDP socket
+    "connected" to a documentation address: no packet is sent).
+    """
+    found: list[str] = []
+    with contextlib.suppress(OSError):
+        found += _linux_ipv4()
+    if ipv6:
+        with contextlib.suppress(OSError):
+            found += _linux_ipv6()
+    if not found:
+        with contextlib.suppress(OSError):
+            for info in socket.getaddrinfo(socket.gethostname(), None):
+                found.append(str(info[4][0]).split("%")[0])
+        for family, probe in ((socket.AF_INET, "192.0.2.1"), (socket.AF_INET6, "2001:db8::1")):
+            with contextlib.suppress(OSError), socket.socket(family, socket.SOCK_DGRAM) as s:
+                s.connect((probe, 9))
+                found.append(str(s.getsockname()[0]))
+    keep: list[str] = []
+    for text in found:
+        address = ipaddress.ip_address(text)
+        wanted = address.version == 4 or ipv6
+        usable = not (address.is_loopback or address.is_link_local or address.is_unspecified)
+        if wanted and usable and text not in keep:
+            keep.append(text)
+    return sorted(keep, key=lambda a: ":" in a)
+
+
+def _linux_ipv4() -> list[str]:
+    import fcntl  # Unix only; the caller falls back elsewhere
+    import struct
+
+    siocgifaddr = 0x8915
+    found = []
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        for _, name in socket.if_nameindex():
+            request = struct.pack("256s", name.encode()[:15])
+            try:
+                reply = fcntl.ioctl(s.fileno(), siocgifaddr, request)
+            except OSError:  # no IPv4 address on this interface
+                continue
+            found.append(socket.inet_ntoa(reply[20:24]))
+    return found
+
+
+def _linux_ipv6() -> list[str]:
+    found = []
+    with open("/proc/net/if_inet6") as table:
+        for line in table:
+            raw = line.split()[0]
+            found.append(str(ipaddress.IPv6Address(bytes.fromhex(raw))))
+    return found
 
 
 def bind_socket(host: str, port: int) -> socket.socket:

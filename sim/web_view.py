@@ -8,8 +8,17 @@ Usage::
         ...; view.frame(sim.data)          # every tick of a sim run: paced to real time
         ...; view.mirror(measured_joints)   # or, on hardware: show the servos' measured angles
         view.set_label("yaw 45° left")
+        view.set_overlay(["t = 1.20 s", "q = [1.0000, 0.0000, 0.0000, 0.0000]"])
+        view.stay_open()                    # after the run: until Ctrl-C
 
-or ``run_tour(..., web={"port": 8080})`` (see :mod:`controller.session`).
+or ``run_tour(..., web={"port": 8080})`` (see :mod:`controller.session`). With ``wait=True`` the
+run waits for the first browser before anything moves (:meth:`WebView.wait_for_browser`).
+
+Two kinds of text: the *label* floats above the gimbal in every browser (spectators too), drawn
+by MuJoCo's font; the *overlay* is a panel in the top-left corner, large enough for a projector,
+drawn by the viewer's interface layer, which goes to the controlling browser only (the first one,
+e.g. the teacher's on the projector). Both fonts lack most of Unicode ("→" comes out "?"), so
+every text passes through :func:`mujoco_text` first.
 
 What the browser sees is a *copy*: the view keeps its own ``MjData`` and model, fills it from
 the run (``frame``: the simulated state; ``mirror``: measured joint angles, ``mj_forward``, no
@@ -31,6 +40,7 @@ import copy
 import dataclasses
 import ipaddress
 import time
+import unicodedata
 from collections.abc import Callable, Sequence
 from types import TracebackType
 from typing import Any, Self
@@ -47,12 +57,15 @@ __all__ = [
     "SEND_HZ",
     "SPECTATORS",
     "LabelEvent",
+    "OverlayEvent",
     "WebView",
     "exposure_warning",
+    "mujoco_text",
 ]
 
 try:
     from mujoco.studio import messages, plugin
+    from mujoco.studio.dear_imgui import dear_imgui as imgui
 except ImportError as _exc:  # the CLI prints this one line instead of a traceback
     raise ConfigError(
         f"--web: MuJoCo's web viewer is not installed ({_exc}); "
@@ -71,7 +84,49 @@ LABEL_POS = (0.0, 0.0, 0.52)
 #: azimuth [deg], elevation [deg]); matches the ``oblique`` camera of models/gimbal.xml.
 CAMERA = ((0.0, 0.0, 0.27), 0.95, 128.0, -28.0)
 
+#: Overlay text size: this many times the viewer's interface font (~15 px: 2.2 gives ~33 px).
+OVERLAY_SCALE = 2.2
+#: How often [s] :meth:`WebView.wait_for_browser` and :meth:`WebView.stay_open` look up.
+POLL_S = 0.05
+
 _SIM_TO_VIEWER_STATE = int(mujoco.mjtState.mjSTATE_INTEGRATION)
+
+# A panel that is only text: no title, no frame to drag, never takes the mouse or keys.
+_OVERLAY_FLAGS = 0
+for _flag in ("NoDecoration", "AlwaysAutoResize", "NoInputs", "NoSavedSettings", "NoNav"):
+    _OVERLAY_FLAGS |= int(getattr(imgui.WindowFlags, _flag))
+_OVERLAY_FLAGS |= int(imgui.WindowFlags.NoFocusOnAppearing) | int(imgui.WindowFlags.NoDocking)
+
+# What the fonts lack, spelled in what they have (Latin-1: "°", "·", "×", "²" are there).
+_SPELLED = {
+    "→": "->", "←": "<-", "↔": "<->", "⇒": "=>", "−": "-", "–": "-", "—": "-", "…": "...",
+    "≈": "~", "≤": "<=", "≥": ">=", "≠": "!=", "∘": "o", "⊥": " perp ", "∥": "||", "√": "sqrt",
+    "‘": "'", "’": "'", "“": '"', "”": '"', "θ": "theta", "φ": "phi", "ψ": "psi", "ω": "omega",
+    "π": "pi", "α": "alpha", "β": "beta", "γ": "gamma", "Δ": "delta ", "ϕ": "phi",
+}  # fmt: skip
+
+
+def mujoco_text(text: str) -> str:
+    """``text`` in the characters the viewer's fonts have: printable Latin-1.
+
+    Arrows, Greek letters and math signs are spelled out ("→" becomes "->", "θ₂" "theta2"),
+    other characters are decomposed where Unicode says how (subscripts, accents), and anything
+    left becomes "?", as the font itself would show it.
+    """
+    out = []
+    for ch in text:
+        if ch in _SPELLED:
+            out.append(_SPELLED[ch])
+            continue
+        code = ord(ch)
+        if 0x20 <= code < 0x7F or 0xA0 <= code <= 0xFF:
+            out.append(ch)
+            continue
+        simple = unicodedata.normalize("NFKD", ch)
+        simple = "".join(_SPELLED.get(c, c) for c in simple if not unicodedata.combining(c))
+        fits = simple and all(0x20 <= ord(c) < 0x7F or 0xA0 <= ord(c) <= 0xFF for c in simple)
+        out.append(simple if fits else "?")
+    return "".join(out)
 
 
 def exposure_warning(host: str, port: int) -> str | None:
@@ -115,9 +170,13 @@ class WebView:
         ``frame`` waits for the wall clock to catch up with ``data.time`` (default; tests of
         the plumbing turn it off).
     announce : callable or None
-        Called once the server listens, with one line per call: the URL, then the
-        :attr:`warning` if the host is not loopback (the CLI passes a print to stderr; the
-        library itself prints nothing).
+        Called once the server listens, with one line per call: the URL (on ``0.0.0.0`` also
+        the addresses other machines use, :attr:`urls`), then the :attr:`warning` if the host
+        is not loopback; and by :meth:`wait_for_browser` and :meth:`stay_open` (the CLI passes
+        a print to stderr; the library itself prints nothing).
+    wait : bool
+        :meth:`wait_for_browser` waits (the first time it is called) until a browser shows the
+        view; False (default) makes it return at once.
     """
 
     def __init__(
@@ -131,6 +190,7 @@ class WebView:
         *,
         realtime: bool = True,
         announce: Callable[[str], None] | None = None,
+        wait: bool = False,
     ) -> None:
         self.host = web_bind.parse_host(host)
         if port is not None and (
@@ -139,9 +199,12 @@ class WebView:
             raise ConfigError(f"--web: expected a TCP port from 1 to 65535, got {port!r}")
         self._port_asked = port or 0
         self.spectators = spectators
-        self.label = label
+        self.label = mujoco_text(label) if label else None
         self.realtime = realtime
+        self.wait = wait
         self._announce = announce
+        self._waited = False
+        self.overlay: tuple[str, ...] = ()
         # The view's own copy: whatever a browser sends back lands here, never in the run.
         self.model = copy.deepcopy(model)
         self.data = mujoco.MjData(self.model)
@@ -183,6 +246,14 @@ class WebView:
             where = "this machine only" if self.warning is None else f"listening on {self.host}"
             label = f"; showing {self.label!r}" if self.label else ""
             self._announce(f"classroom view: {self.url} ({where}{label})")
+            if ipaddress.ip_address(self.host).is_unspecified:
+                others = " or ".join(self.urls)
+                self._announce(
+                    f"  other machines type: {others}"
+                    if others
+                    else "  other machines type this machine's address (none found here: "
+                    "`ip addr` lists them)"
+                )
             if self.warning is not None:
                 self._announce(self.warning)
         self._start = time.monotonic() - float(self.data.time)
@@ -219,7 +290,51 @@ class WebView:
         host = self.host
         if ipaddress.ip_address(host).is_unspecified:
             host = "127.0.0.1" if ":" not in host else "::1"
-        return f"http://[{host}]:{self.port}/" if ":" in host else f"http://{host}:{self.port}/"
+        return _url(host, self.port)
+
+    @property
+    def urls(self) -> list[str]:
+        """Where other machines point a browser: on ``0.0.0.0`` / ``::`` one URL per address of
+        this machine's network interfaces (loopback and link-local left out); else :attr:`url`."""
+        if not ipaddress.ip_address(self.host).is_unspecified:
+            return [self.url]
+        v6 = ":" in self.host  # "::" listens on IPv4 and IPv6 alike
+        found = web_bind.interface_addresses(ipv6=v6)
+        return [_url(a, self.port) for a in found]
+
+    @property
+    def browsers(self) -> int:
+        """How many browsers show the view now (the controlling one and the spectators)."""
+        return web_bind.browsers(self._plugin.viewer_or_none) if self._handle is not None else 0
+
+    def wait_for_browser(self) -> None:
+        """With ``wait``, block until a browser shows the view (once: later calls return at
+        once); Ctrl-C ends the wait with KeyboardInterrupt, before anything has moved."""
+        if not self.wait or self._waited or self._handle is None:
+            return
+        if self.browsers == 0:
+            self._say(
+                f"waiting for a browser at {self.urls[0] if self.urls else self.url} before "
+                "anything moves (Ctrl-C to stop; --no-wait starts at once)"
+            )
+            while self.browsers == 0:
+                if not self._handle.is_running():
+                    raise ConfigError("--web: the classroom view stopped while waiting")
+                time.sleep(POLL_S)
+            self._say("a browser is watching: starting")
+        self._waited = True
+        self._start = time.monotonic() - float(self.data.time)  # pace from now, not from enter
+
+    def stay_open(self) -> None:
+        """Keep the view open (showing the last pose) until Ctrl-C; then return normally."""
+        if self._handle is None:
+            return
+        self._say(f"the run is over; the classroom view stays open at {self.url}: Ctrl-C closes it")
+        try:
+            while self._handle.is_running():
+                time.sleep(POLL_S)
+        except KeyboardInterrupt:
+            pass
 
     @property
     def warning(self) -> str | None:
@@ -262,10 +377,20 @@ class WebView:
         self._send()
 
     def set_label(self, text: str | None) -> None:
-        """Show ``text`` above the gimbal in every browser (None or "" clears it)."""
-        self.label = text or None
+        """Show ``text`` above the gimbal in every browser (None or "" clears it); characters
+        the font lacks are spelled out (:func:`mujoco_text`)."""
+        self.label = mujoco_text(text) if text else None
         if self._handle is not None:
             self._handle.send_to_viewer(LabelEvent(text=self.label or ""))
+
+    def set_overlay(self, lines: Sequence[str]) -> None:
+        """Show ``lines`` in the overlay panel of the controlling browser (empty clears it)."""
+        shown = tuple(mujoco_text(str(line)) for line in lines)
+        if shown == self.overlay:
+            return
+        self.overlay = shown
+        if self._handle is not None:
+            self._handle.send_to_viewer(OverlayEvent(lines=shown))
 
     # ------------------------------------------------------------------------------ internals
 
@@ -274,10 +399,18 @@ class WebView:
         mujoco.mj_getState(self.model, data, self._state, _SIM_TO_VIEWER_STATE)
         mujoco.mj_setState(self.model, self.data, self._state, _SIM_TO_VIEWER_STATE)
 
+    def _say(self, line: str) -> None:
+        if self._announce is not None:
+            self._announce(line)
+
     def _send(self) -> None:
         # Passing our model each time re-asserts it should anything have replaced it.
         self._handle.sync(self.model, self.data)
         self._next_send = time.monotonic() + 1.0 / SEND_HZ
+
+
+def _url(host: str, port: int) -> str:
+    return f"http://[{host}]:{port}/" if ":" in host else f"http://{host}:{port}/"
 
 
 # --------------------------------------------------------------------- viewer-side plugin
@@ -290,16 +423,32 @@ class LabelEvent(messages.Event):
     text: str
 
 
-class _GimbalScene(plugin.ViewerPlugin):
-    """Runs on the viewer thread: frames the gimbal with the camera and draws the label.
+@dataclasses.dataclass(frozen=True)
+class OverlayEvent(messages.Event):
+    """Sim → viewer: the overlay panel's lines (empty: no panel)."""
 
-    Uses the viewer's public plugin interface only: ``viewer.camera`` (the free camera the page
-    opens with) and ``viewer.extra_geoms`` (decor sent to every browser with each state).
+    lines: tuple[str, ...]
+
+
+class _GimbalScene(plugin.ViewerPlugin):
+    """Runs on the viewer thread: frames the gimbal with the camera, draws the label and the
+    overlay panel.
+
+    Uses the viewer's public plugin interface: ``viewer.camera`` (the free camera the page
+    opens with), ``viewer.extra_geoms`` (decor sent to every browser with each state) and the
+    interface layer's frame (``BuildGuiEvent``, Dear ImGui), which reaches the controlling
+    browser only.
     """
 
     def __init__(self, label: str | None) -> None:
-        self._label = label or ""
+        self._label = mujoco_text(label) if label else ""
         self._geom: mujoco.MjvGeom | None = None
+        self._lines: tuple[str, ...] = ()
+
+    @property
+    def viewer_or_none(self) -> Any:
+        """The viewer once it has started (set on its thread), else None."""
+        return self._viewer
 
     @messages.handler
     def _on_post_model(self, event: messages.PostModelEvent) -> None:
@@ -315,6 +464,24 @@ class _GimbalScene(plugin.ViewerPlugin):
     def _on_label(self, event: LabelEvent) -> None:
         self._label = event.text
         self._show()
+
+    @messages.handler
+    def _on_overlay(self, event: OverlayEvent) -> None:
+        self._lines = event.lines
+
+    @messages.handler
+    def _on_build_gui(self, event: messages.BuildGuiEvent) -> None:
+        if not self._lines:
+            return
+        imgui.SetNextWindowPos(imgui.Vec2(12.0, 12.0))
+        imgui.SetNextWindowBgAlpha(0.6)
+        imgui.Begin("gimbal overlay", None, _OVERLAY_FLAGS)
+        try:
+            imgui.SetWindowFontScale(OVERLAY_SCALE)
+            for line in self._lines:
+                imgui.TextUnformatted(line)
+        finally:
+            imgui.End()
 
     def _show(self) -> None:
         geoms = self.viewer.extra_geoms

@@ -13,13 +13,19 @@ def test_one_web_view_for_all_runs_labelled_step_by_step(tmp_path, monkeypatch) 
     from sim.web_view import WebView
 
     labels: list[str | None] = []
-    original = WebView.set_label
+    overlays: list[tuple[str, ...]] = []
+    original, original_overlay = WebView.set_label, WebView.set_overlay
 
     def record(self, text):  # type: ignore[no-untyped-def]
-        labels.append(text)
         original(self, text)
+        labels.append(self.label)  # as the browsers get it
+
+    def record_overlay(self, lines):  # type: ignore[no-untyped-def]
+        original_overlay(self, lines)
+        overlays.append(self.overlay)
 
     monkeypatch.setattr(WebView, "set_label", record)
+    monkeypatch.setattr(WebView, "set_overlay", record_overlay)
     views = []
     with Lab(tmp_path, quick=True, web={"realtime": False}) as lab:
         original_run_tour = lab.run_tour
@@ -33,10 +39,18 @@ def test_one_web_view_for_all_runs_labelled_step_by_step(tmp_path, monkeypatch) 
         compose_lab(lab, ["z 45", "x 30"], render=False)  # a second run in the same lesson
         port = lab.web.port
     assert len(views) >= 2 and all(v is views[0] for v in views)  # one server, one URL
-    # Each run names its tour, then each of its steps as the plan reaches it.
-    assert any(label and "→" in label for label in labels)
+    # Each run names its tour, then each of its steps as the plan reaches it, in characters the
+    # viewer's font has (printable Latin-1; it draws "?" for the rest, e.g. for "→").
+    assert any(label and "->" in label for label in labels)
     assert any(label and "hold" in label for label in labels)
     assert len(set(labels)) >= 4
+    shown = "".join(label or "" for label in labels) + "".join("".join(o) for o in overlays)
+    assert all(0x20 <= ord(c) < 0x7F or 0xA0 <= ord(c) <= 0xFF for c in shown), shown
+    # The overlay follows the run: time, step, planned q, ZYX angles, joints, error.
+    assert len(overlays) > 5 and all(len(o) == 5 for o in overlays)
+    assert overlays[0][0].startswith("t = 0.00 s")
+    assert all(o[1].startswith("q planned = [") and "ZYX: yaw" in o[2] for o in overlays)
+    assert any("outer" in o[3] and "middle" in o[3] and "inner" in o[3] for o in overlays)
     # The port is free again once the lesson is over.
     with socket.socket() as s:
         s.bind(("127.0.0.1", port))

@@ -158,3 +158,36 @@ def test_live_on_the_bus_holds_between_commands_without_tripping_the_watchdog():
     )
     assert geodesic_angle(_q(second[2]), _scipy_q(expected)) < np.radians(1.0)
     assert {k: s["torque"] for k, s in released.items()} == {"1": 0, "2": 0, "3": 0}  # on_exit
+
+
+def test_live_in_the_classroom_view_shows_each_move_and_its_numbers(monkeypatch):
+    """With ``web``, one view for the session: each command is its label, and the overlay
+    follows the move (planned q ending at the command's target, the joints, the error)."""
+    from sim.web_view import WebView
+
+    labels: list[str | None] = []
+    overlays: list[tuple[str, ...]] = []
+    set_label, set_overlay = WebView.set_label, WebView.set_overlay
+
+    def record_label(self, text):  # type: ignore[no-untyped-def]
+        set_label(self, text)
+        labels.append(self.label)
+
+    def record_overlay(self, lines):  # type: ignore[no-untyped-def]
+        set_overlay(self, lines)
+        overlays.append(self.overlay)
+
+    monkeypatch.setattr(WebView, "set_label", record_label)
+    monkeypatch.setattr(WebView, "set_overlay", record_overlay)
+    with Live(backend="sim", web={"realtime": False}) as live:
+        first = live.go("z 40")
+        view = live._web
+        live.go("x 30")
+        assert live._web is view  # the same server for the session
+    assert labels == ["live: z 40", "live: x 30"]
+    assert len(overlays) > 10 and all(o[0].startswith("t = ") for o in overlays)
+    expected = _scipy_q(Rotation.from_euler("z", 40, degrees=True))
+    last_of_first = [o for o in overlays if "yaw 40.0°" in o[2]]
+    assert last_of_first, overlays
+    assert geodesic_angle(_q(last_of_first[-1][1].replace(" planned", "")), expected) < 2e-4
+    assert geodesic_angle(_q(first[1]), expected) < 2e-4

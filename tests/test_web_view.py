@@ -17,6 +17,7 @@ import socket
 import subprocess
 import sys
 import textwrap
+import threading
 import time
 from pathlib import Path
 from types import SimpleNamespace
@@ -24,11 +25,13 @@ from types import SimpleNamespace
 import mujoco
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from controller.errors import ConfigError
 from sim import web_bind
 from sim.model import load_gimbal
-from sim.web_view import WebView, exposure_warning
+from sim.web_view import WebView, exposure_warning, mujoco_text
 
 ROOT = Path(__file__).resolve().parent.parent
 WEB = ROOT / "tests" / "web"
@@ -252,6 +255,204 @@ def test_web_view_frame_paces_to_real_time(gimbal) -> None:
         assert time.monotonic() - start >= 0.28
 
 
+# ------------------------------------------------------------------- a classroom around it
+
+
+def _latin1(text: str) -> bool:
+    return all(0x20 <= ord(c) < 0x7F or 0xA0 <= ord(c) <= 0xFF for c in text)
+
+
+@given(st.text(max_size=60))
+def test_mujoco_text_is_always_in_the_fonts_characters(text: str) -> None:
+    shown = mujoco_text(text)
+    assert _latin1(shown)
+    if _latin1(text):
+        assert shown == text  # what the font has stays as it is
+
+
+def test_mujoco_text_spells_out_what_the_font_lacks() -> None:
+    assert mujoco_text("-> yaw 45° → θ₂ ≤ π") == "-> yaw 45° -> theta2 <= pi"
+    assert mujoco_text("q⁻¹ · p") == "q-¹ · p"
+    assert mujoco_text("中") == "?"
+
+
+def test_interface_addresses_are_this_machines_own() -> None:
+    """Checked against `ip addr` (an independent account of the same interfaces)."""
+    expected = {a for a in own_addresses() if ":" not in a}
+    assert set(web_bind.interface_addresses()) == expected
+    with_v6 = web_bind.interface_addresses(ipv6=True)
+    assert set(with_v6) == set(own_addresses())
+    assert all(":" not in a for a in with_v6[: len(expected)])  # IPv4 first
+
+
+def test_web_view_on_every_interface_prints_the_addresses_to_type(gimbal) -> None:
+    lines: list[str] = []
+    view = WebView(gimbal.model, gimbal.data, "0.0.0.0", realtime=False, announce=lines.append)
+    with view:
+        ipv4 = [a for a in own_addresses() if ":" not in a]
+        assert view.urls == [f"http://{a}:{view.port}/" for a in ipv4]
+        typed = [line for line in lines if "other machines type" in line]
+        if ipv4:
+            assert typed and all(f"http://{a}:{view.port}/" in typed[0] for a in ipv4)
+            assert "127.0.0.1" not in typed[0]
+        else:
+            assert typed and "none found here" in typed[0]
+        assert view.warning in lines
+
+
+def _in_thread(call) -> tuple[threading.Thread, list[BaseException]]:  # type: ignore[no-untyped-def]
+    errors: list[BaseException] = []
+
+    def run() -> None:
+        try:
+            call()
+        except BaseException as exc:
+            errors.append(exc)
+
+    thread = threading.Thread(target=run, daemon=True)
+    thread.start()
+    return thread, errors
+
+
+def test_web_view_waits_for_the_first_browser(gimbal) -> None:
+    lines: list[str] = []
+    view = WebView(gimbal.model, gimbal.data, realtime=False, announce=lines.append, wait=True)
+    with view:
+        assert view.browsers == 0
+        thread, errors = _in_thread(view.wait_for_browser)
+        thread.join(0.5)
+        assert thread.is_alive(), "returned with no browser there"
+        assert any(line.startswith(f"waiting for a browser at {view.url}") for line in lines)
+        state_frames(view.port, lambda f: not thread.is_alive(), timeout=10)
+        thread.join(5)
+        assert not thread.is_alive() and not errors
+        assert lines[-1] == "a browser is watching: starting"
+        start = time.monotonic()
+        view.wait_for_browser()  # once only: the next runs of a lesson go on at once
+        assert time.monotonic() - start < 0.5
+
+
+def test_web_view_without_wait_never_waits(gimbal) -> None:
+    with WebView(gimbal.model, gimbal.data, realtime=False) as view:
+        start = time.monotonic()
+        view.wait_for_browser()
+        assert time.monotonic() - start < 0.5 and view.browsers == 0
+
+
+OVERLAY_TOUR = """
+name = "overlay"
+[[waypoint]]
+name = "yaw left"
+euler = { seq = "ZYX", deg = [40, 0, 0] }
+duration = 1.0
+[[waypoint]]
+euler = { seq = "ZYX", deg = [10, 20, -15] }
+duration = 1.0
+hold = 0.3
+"""
+
+
+def test_the_overlay_shows_the_runs_own_numbers(tmp_path: Path, monkeypatch) -> None:
+    """Every overlay the run sends: its t, step, planned q and ZYX angles, measured joints and
+    error agree with the plan (scipy for the angles) and with the log's row at that t."""
+    from scipy.spatial.transform import Rotation
+
+    from controller.lessons.replay import read_run_log
+    from controller.session import run_tour
+
+    shown: list[tuple[str, ...]] = []
+    original = WebView.set_overlay
+
+    def record(self, lines):  # type: ignore[no-untyped-def]
+        original(self, lines)
+        shown.append(self.overlay)
+
+    monkeypatch.setattr(WebView, "set_overlay", record)
+    tour = tmp_path / "overlay.toml"
+    tour.write_text(OVERLAY_TOUR)
+    outcome = run_tour(tour, log=tmp_path / "o.csv", web={"realtime": False})
+    log = read_run_log(outcome.log)
+    assert len(shown) >= 20  # ~10 a second of a 2.8 s run
+    steps = set()
+    for lines in shown:
+        t = float(lines[0].split()[2])
+        k = int(np.argmin(np.abs(log["t"] - t)))
+        assert abs(log["t"][k] - t) < 0.006
+        steps.add(lines[0].split("    ", 1)[1])
+        q = np.array(json.loads(lines[1].split("= ", 1)[1]))
+        tick = outcome.trajectory.at(float(log["t"][k]))
+        np.testing.assert_allclose(q, tick.q, atol=6e-5)
+        oracle = Rotation.from_quat(tick.q, scalar_first=True)
+        yaw, pitch, roll = oracle.as_euler("ZYX", degrees=True)
+        assert lines[2] == f"ZYX: yaw {yaw:.1f}°, pitch {pitch:.1f}°, roll {roll:.1f}°"
+        joints = [float(x.split()[1].rstrip("°,")) for x in lines[3].split(": ")[1].split(", ")]
+        np.testing.assert_allclose(joints, [log[f"meas_{j}"][k] for j in range(3)], atol=0.06)
+        assert lines[4] == f"error: {log['err_deg'][k]:.2f}° (payload vs plan)"
+    assert steps == {
+        "step 1 of 3: move to yaw left",
+        "step 2 of 3: move to waypoint 2",
+        "step 3 of 3: hold at waypoint 2",
+    }
+
+
+def test_web_flags_need_web(capsys) -> None:
+    from controller.cli import main
+
+    for flag in ("--no-wait", "--web-close"):
+        assert main(["run", "config/tours/basic.toml", flag]) == 2
+        assert f"{flag}: expected --web as well" in capsys.readouterr().err
+
+
+def _gimbal_cli(*args: str) -> subprocess.Popen[str]:
+    return subprocess.Popen(
+        [sys.executable, "-m", "controller.cli", *args],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
+
+
+def test_gimbal_run_keeps_the_view_open_until_ctrl_c(tmp_path: Path) -> None:
+    tour = tmp_path / "short.toml"
+    tour.write_text('[[waypoint]]\neuler = { seq = "ZYX", deg = [20, 0, 0] }\nduration = 0.8\n')
+    port = _free_port()
+    log = str(tmp_path / "s.csv")
+    run = _gimbal_cli("run", str(tour), "--log", log, "--web", str(port), "--no-wait")
+    try:
+        assert run.stderr is not None
+        lines = []
+        deadline = time.monotonic() + 60
+        while not any("stays open" in line for line in lines):
+            assert time.monotonic() < deadline and run.poll() is None, lines
+            lines.append(run.stderr.readline())
+        assert any(line.startswith(f"classroom view: http://127.0.0.1:{port}/") for line in lines)
+        time.sleep(0.5)
+        assert run.poll() is None and connects("127.0.0.1", port)  # the run is over; still up
+        run.send_signal(signal.SIGINT)
+        out, err = run.communicate(timeout=20)
+    finally:
+        if run.poll() is None:
+            run.kill()
+            run.wait()
+    assert run.returncode == 0, err
+    assert "orientation error" in out and "Traceback" not in err
+    assert not connects("127.0.0.1", port)
+
+
+def test_gimbal_run_with_web_close_ends_with_the_run(tmp_path: Path) -> None:
+    tour = tmp_path / "short.toml"
+    tour.write_text('[[waypoint]]\neuler = { seq = "ZYX", deg = [20, 0, 0] }\nduration = 0.8\n')
+    port = _free_port()
+    log = str(tmp_path / "s.csv")
+    web = ("--web", str(port), "--no-wait", "--web-close")
+    run = _gimbal_cli("run", str(tour), "--log", log, *web)
+    out, err = run.communicate(timeout=60)
+    assert run.returncode == 0, err
+    assert "stays open" not in err and "orientation error" in out
+
+
 # ---------------------------------------------------------------- a future mujoco: fail closed
 
 
@@ -300,13 +501,7 @@ duration = 2.5
 [[waypoint]]
 euler = { seq = "ZYX", deg = [0, 0, 0] }
 duration = 2.5
-hold = 60
-"""  # the long hold: on a loaded machine the browser may take a while; Ctrl-C ends it early
-
-RUNNER = """
-import sys
-from controller.session import run_tour
-run_tour(sys.argv[1], log=sys.argv[2], web={"port": int(sys.argv[3]), "label": "e2e tour"})
+hold = 1
 """
 
 
@@ -320,10 +515,28 @@ def _image(path: str) -> np.ndarray:
     from PIL import Image
 
     rgb = np.asarray(Image.open(path).convert("RGB"), dtype=np.int16)
-    return rgb[: int(rgb.shape[0] * 0.85)]  # the scene; the viewer's status bar (FPS, KiB/s) cut
+    return rgb[: int(rgb.shape[0] * 0.9)]  # the scene; the viewer's status bar (FPS, KiB/s) cut
+
+
+def _lines_of(stream) -> list[str]:  # type: ignore[no-untyped-def]
+    """Lines read from ``stream`` by a thread, as they come."""
+    lines: list[str] = []
+    threading.Thread(target=lambda: lines.extend(stream), daemon=True).start()
+    return lines
+
+
+def _until(lines: list[str], text: str, run: subprocess.Popen[str], timeout: float) -> None:
+    deadline = time.monotonic() + timeout
+    while not any(text in line for line in list(lines)):
+        assert run.poll() is None, f"the run ended early:\n{''.join(lines)}"
+        assert time.monotonic() < deadline, f"no {text!r} within {timeout} s:\n{''.join(lines)}"
+        time.sleep(0.1)
 
 
 def test_web_view_end_to_end_in_headless_chromium(tmp_path: Path) -> None:
+    """`gimbal run TOUR --web PORT` as a teacher types it: it waits for the browser before
+    anything moves, the page shows the gimbal moving and the overlay's numbers changing at a
+    projector's size, and the view stays open after the run until Ctrl-C."""
     chromium = shutil.which("chromium")
     if chromium is None:
         pytest.skip("Debian's chromium is not installed (apt-get install -y chromium)")
@@ -332,19 +545,13 @@ def test_web_view_end_to_end_in_headless_chromium(tmp_path: Path) -> None:
     tour = tmp_path / "e2e.toml"
     tour.write_text(textwrap.dedent(E2E_TOUR))
     port = _free_port()
-    run = subprocess.Popen(
-        [sys.executable, "-c", RUNNER, str(tour), str(tmp_path / "e2e.csv"), str(port)],
-        cwd=ROOT,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-    )
+    run = _gimbal_cli("run", str(tour), "--log", str(tmp_path / "e2e.csv"), "--web", str(port))
+    assert run.stderr is not None
+    lines = _lines_of(run.stderr)
     try:
-        deadline = time.monotonic() + 20
-        while not connects("127.0.0.1", port):
-            assert run.poll() is None, f"the run ended early:\n{run.stdout.read()}"
-            assert time.monotonic() < deadline, "the web view did not start within 20 s"
-            time.sleep(0.1)
+        _until(lines, "waiting for a browser", run, 30)
+        time.sleep(1.0)
+        assert not any("a browser is watching" in line for line in lines)  # still waiting
         page = subprocess.run(
             [
                 "node",
@@ -357,31 +564,40 @@ def test_web_view_end_to_end_in_headless_chromium(tmp_path: Path) -> None:
             capture_output=True,
             text=True,
             timeout=60,
-            env={**os.environ, "CHROMIUM": chromium},
+            env={**os.environ, "CHROMIUM": chromium, "VIEWPORT": "1280x720"},
         )
         assert page.returncode == 0, page.stderr
         report = json.loads(page.stdout.strip().splitlines()[-1])
-        assert run.poll() is None, "the run ended before the second screenshot"
-        # Ctrl-C ends the run the usual way; the server goes with it and the port is free.
+        assert any("a browser is watching: starting" in line for line in lines), lines
+        # The run ends; the view stays up until Ctrl-C, which then ends the command normally.
+        _until(lines, "the classroom view stays open", run, 60)
+        assert connects("127.0.0.1", port)
         run.send_signal(signal.SIGINT)
-        run.wait(timeout=20)
-        output = run.stdout.read()
+        out, _ = run.communicate(timeout=20)
     finally:
         if run.poll() is None:
             run.kill()
             run.wait()
+    assert run.returncode == 0, "".join(lines)
+    assert "orientation error" in out
     first, second = (_image(p) for p in report["shots"])
     for shot in (first, second):  # not blank: a scene with many distinct colours
+        assert shot.shape[1] == 1280
         assert shot.std() > 10 and len(np.unique(shot.reshape(-1, 3), axis=0)) > 200
     moved = np.abs(first - second).max(axis=2) > 30
     assert moved.mean() > 0.002, f"the screenshots barely differ ({moved.mean():.4%} of pixels)"
+    # The overlay (top-left panel): its numbers changed between the shots, while the sky
+    # beside it did not; and it is text, in rows of strong contrast, at a projector's size.
+    panel, sky = (slice(0, 200), slice(0, 400)), (slice(0, 200), slice(880, 1280))
+    changed = lambda region: (np.abs(first[region] - second[region]).max(axis=2) > 60).mean()  # noqa: E731
+    assert changed(panel) > 0.005 and changed(sky) < 0.0005, (changed(panel), changed(sky))
+    dark = first[panel].sum(axis=2) < 150  # the text's strokes
+    rows = np.flatnonzero(dark.any(axis=1))
+    assert rows.size and rows.max() - rows.min() > 120, "fewer than ~4 lines of large text"
     state = [s for s in report["sockets"] if "/state" in s["url"]]
-    assert state and state[-1]["open"] and state[-1]["receivedInGap"] > 10, report["sockets"]
+    assert state and state[-1]["receivedInGap"] > 10, report["sockets"]
     roster = [line for line in report["console"] if "Session roster: viewers=1" in line]
     assert roster and "max_spectators=30" in roster[-1], report["console"]
-    # The run's end closed the server: nothing listens, and the next view takes the port
-    # (a strict bind may still meet the closed connections' TIME_WAIT; servers reuse it).
-    assert "KeyboardInterrupt" in output, output
     assert not connects("127.0.0.1", port)
     g = load_gimbal(("XL430-W250",) * 3)
     with WebView(g.model, g.data, port=port, realtime=False) as again:

@@ -7,8 +7,10 @@ To add a command, write a module with ``register`` and list it in ``COMMANDS``.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from pathlib import Path
 from typing import Any, TextIO
 
 #: Modules under controller.commands, in the order ``gimbal --help`` lists them.
@@ -118,20 +120,65 @@ def add_web_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="browsers that may watch besides the controlling one, 0 to 32 (default 30) [--web]",
     )
+    parser.add_argument(
+        "--no-wait",
+        action="store_true",
+        help="start moving at once instead of waiting for the first browser [--web]",
+    )
+    parser.add_argument(
+        "--web-close",
+        action="store_true",
+        help="close the view when the run ends instead of keeping it open until Ctrl-C [--web]",
+    )
 
 
 def web_options(args: argparse.Namespace) -> dict[str, object] | None:
     """The ``web`` argument of ``session.run_tour`` from the flags above (None: no web view)."""
     if args.web is None:
-        if args.web_host is not None or args.spectators is not None:
-            raise ValueError("--web-host/--spectators: expected --web as well")
+        given = [
+            flag
+            for flag, value in (
+                ("--web-host", args.web_host is not None),
+                ("--spectators", args.spectators is not None),
+                ("--no-wait", args.no_wait),
+                ("--web-close", args.web_close),
+            )
+            if value
+        ]
+        if given:
+            raise ValueError(f"{'/'.join(given)}: expected --web as well")
         return None
     return {
         "host": args.web_host or "127.0.0.1",
         "port": args.web or None,
         "spectators": 30 if args.spectators is None else args.spectators,
         "announce": lambda line: print(line, file=sys.stderr, flush=True),
+        "wait": not args.no_wait,
     }
+
+
+@contextlib.contextmanager
+def classroom_view(args: argparse.Namespace, config: Any) -> Iterator[Any]:
+    """The command's classroom view (a ``sim.web_view.WebView`` of the config's gimbal, open
+    for the whole command, so it outlives the run and its backend), or None without ``--web``.
+    ``config``: a path or a ``GimbalConfig``."""
+    options = web_options(args)
+    if options is None:
+        yield None
+        return
+    from controller.config import GimbalConfig, load_config
+    from sim.model import load_gimbal
+    from sim.web_view import WebView
+
+    cfg = config if isinstance(config, GimbalConfig) else load_config(Path(config))
+    with WebView(load_gimbal(cfg.servo_models).model, **options) as page:
+        yield page
+
+
+def linger(page: Any, args: argparse.Namespace) -> None:
+    """After the run: keep the classroom view open until Ctrl-C, unless ``--web-close``."""
+    if page is not None and not args.web_close:
+        page.stay_open()
 
 
 def add_bus_arguments(parser: argparse.ArgumentParser, with_backend: bool = False) -> None:

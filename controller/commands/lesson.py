@@ -17,6 +17,7 @@ from controller.commands import (
     add_bus_arguments,
     add_web_arguments,
     bus_options,
+    linger,
     step_prompt,
     web_options,
 )
@@ -107,5 +108,6 @@ def handle(args: argparse.Namespace) -> int:
         pause=step_prompt() if args.step else None,
     ) as lab:
         result = lesson.run(lab)
-    print_result(result, sys.stdout)
+        print_result(result, sys.stdout)
+        linger(lab.opened_web, args)  # a lesson that showed something keeps it up
     return 0 if result.ok else 1

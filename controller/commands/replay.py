@@ -10,7 +10,9 @@ from __future__ import annotations
 
 import argparse
 
-from controller.commands import add_web_arguments, web_options
+from controller.commands import add_web_arguments, classroom_view, linger, web_options
+from controller.config import DEFAULT_CONFIG
+from controller.lessons.replay import ReplaySummary
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -39,7 +41,15 @@ def handle(args: argparse.Namespace) -> int:
     choose_gl()  # before anything imports mujoco: it picks its GL backend on import
     from controller.lessons.replay import replay
 
-    s = replay(args.log, args.video, fps=args.fps, web=web_options(args))
+    web_options(args)  # a stray --web-host etc. is refused before the model loads
+    with classroom_view(args, DEFAULT_CONFIG) as page:
+        s = replay(args.log, args.video, fps=args.fps, web=page)
+        _report(s)
+        linger(page, args)
+    return 0
+
+
+def _report(s: ReplaySummary) -> None:
     print(f"replayed {s.log}: {s.ticks} ticks, {s.duration:.2f} s")
     print(
         f"  logged orientation error (plan vs achieved): max {s.max_err_deg:.3f}°, "
@@ -48,4 +58,3 @@ def handle(args: argparse.Namespace) -> int:
     print(f"  model at the measured joints vs the log's FK: max {s.max_replay_err_deg:.2e}°")
     if s.video is not None:
         print(f"video: {s.video} ({s.frames} frames: planned | achieved)")
-    return 0

@@ -22,6 +22,8 @@ from controller.commands import (
     add_bus_arguments,
     add_web_arguments,
     bus_options,
+    classroom_view,
+    linger,
     print_table,
     progress_bar,
     step_prompt,
@@ -64,27 +66,39 @@ def handle(args: argparse.Namespace) -> int:
         from sim.render import choose_gl
 
         choose_gl()  # before anything imports mujoco: it picks its GL backend on import
-    from controller.loop import summary_note, summary_rows
+    from controller.config import load_config
     from controller.session import run_tour
+    from controller.tour import load_tour
 
     options = bus_options(args)
-    with _sigterm_as_interrupt():
+    web_options(args)  # a stray --web-host etc. is refused before anything else
+    tour, cfg = load_tour(args.tour), load_config(args.config)
+    with _sigterm_as_interrupt(), classroom_view(args, cfg) as page:
         outcome = run_tour(
-            args.tour,
-            args.config,
+            tour,
+            cfg,
             backend=args.backend,
             rate_hz=args.rate,
             log=args.log,
             plot=args.plot,
             video=args.video,
             view=args.view,
-            web=web_options(args),
+            web=page,
             progress=None if args.step else progress_bar(sys.stderr),
             pause=step_prompt() if args.step else None,
             **options,
         )
-    if sys.stderr.isatty() and not args.step:
-        sys.stderr.write("\n")  # end the progress line
+        if sys.stderr.isatty() and not args.step:
+            sys.stderr.write("\n")  # end the progress line
+        _report(args, outcome)
+        linger(page, args)  # the backend is closed: the view shows the last pose
+    return 0
+
+
+def _report(args: argparse.Namespace, outcome: Any) -> None:
+    """The run's figures, table, log and outputs on stdout."""
+    from controller.loop import summary_note, summary_rows
+
     r = outcome.result
     late = f", {r.late_ticks} late" if r.late_ticks else ""
     print(f"{len(outcome.trajectory.segments)} segments, {r.duration:.2f} s, {r.ticks} ticks{late}")
@@ -100,7 +114,6 @@ def handle(args: argparse.Namespace) -> int:
     for label, path in (("plot", outcome.plot), ("video", outcome.video)):
         if path is not None:
             print(f"{label}: {path}")
-    return 0
 
 
 @contextlib.contextmanager

@@ -134,6 +134,11 @@ class Lab:
             self._web = self._stack.enter_context(WebView(model, **self.web_options))
         return self._web
 
+    @property
+    def opened_web(self) -> Any:
+        """The lesson's web view if a run has opened it, else None (never opens one)."""
+        return self._web
+
     def label(self, text: str) -> None:
         """Show the lesson's current step in the classroom view (nothing without one)."""
         if self.web_options is not None:

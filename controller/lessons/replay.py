@@ -64,7 +64,7 @@ def replay(
     fps: float = 20.0,
     width: int = 360,
     height: int = 270,
-    web: dict[str, Any] | None = None,
+    web: Any = None,
 ) -> ReplaySummary:
     """Replay ``log_path`` on the model; with ``video`` (.gif) write planned | achieved frames;
     with ``web`` (``sim.web_view.WebView`` options) show the achieved joints live in browsers,
@@ -84,7 +84,7 @@ def replay(
         sim.set_joint_positions(meas[k])
         err = max(err, math.degrees(float(quat.angle(sim.read().payload, fk[k]))))
     if web is not None:
-        _replay_in_browsers(sim.model, t, meas, log["segment"], web)
+        _replay_in_browsers(sim.model, t, meas, log, web)
     frames: list[np.ndarray] = []
     if video is not None:
         from controller.lessons.pictures import render_poses
@@ -120,16 +120,23 @@ def replay(
 
 
 def _replay_in_browsers(
-    model: Any, t: np.ndarray, joints: np.ndarray, segment: np.ndarray, web: dict[str, Any]
+    model: Any, t: np.ndarray, joints: np.ndarray, log: dict[str, np.ndarray], web: Any
 ) -> None:
-    """The measured joints, tick by tick, in the classroom view, at the recorded pace."""
+    """The measured joints, tick by tick, in the classroom view, at the recorded pace, with
+    the overlay of a run (t, segment, planned q and its ZYX angles, joints, logged error).
+    ``web``: ``sim.web_view.WebView`` options, or an open ``WebView`` (the caller's)."""
+    import contextlib
     import time
 
     from sim.web_view import WebView
 
-    with WebView(model, **web) as view:
+    with contextlib.ExitStack() as stack:
+        view = web if isinstance(web, WebView) else stack.enter_context(WebView(model, **web))
+        view.wait_for_browser()
         start = time.monotonic() - float(t[0])
-        shown = -1
+        shown, due = -1, -math.inf
+        segment = log["segment"]
+        planned = np.stack([log[f"plan_{c}"] for c in "wxyz"], axis=1)
         for k in range(len(t)):
             ahead = float(t[k]) - (time.monotonic() - start)
             if ahead > 0 and view.realtime:
@@ -137,4 +144,21 @@ def _replay_in_browsers(
             if int(segment[k]) != shown:
                 shown = int(segment[k])
                 view.set_label(f"replay: segment {shown}, t = {t[k]:.1f} s")
+            if t[k] >= due:
+                due = float(t[k]) + 0.1
+                view.set_overlay(_overlay_lines(float(t[k]), shown, planned[k], joints[k], log, k))
             view.mirror(joints[k])
+
+
+def _overlay_lines(
+    t: float, segment: int, q: np.ndarray, joints: np.ndarray, log: dict[str, np.ndarray], k: int
+) -> list[str]:
+    yaw, pitch, roll = np.degrees(quat.to_euler(q, "ZYX"))
+    j0, j1, j2 = np.degrees(joints)
+    return [
+        f"replay  t = {t:.2f} s    segment {segment}",
+        f"q planned = [{q[0]:.4f}, {q[1]:.4f}, {q[2]:.4f}, {q[3]:.4f}]",
+        f"ZYX: yaw {yaw:.1f}°, pitch {pitch:.1f}°, roll {roll:.1f}°",
+        f"joints (measured): {j0:.1f}°, {j1:.1f}°, {j2:.1f}°",
+        f"error (logged): {log['err_deg'][k]:.2f}°",
+    ]

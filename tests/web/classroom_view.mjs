@@ -26,6 +26,8 @@ if (!url || !outDir) {
   process.exit(2);
 }
 const firstMs = Number(firstArg) * 1000;
+// The page's size: a small window by default, a projector's with VIEWPORT=1280x720.
+const [width, height] = (process.env.VIEWPORT ?? "480x360").split("x").map(Number);
 const gapMs = Number(gapArg) * 1000;
 
 function chromiumPath() {
@@ -58,7 +60,7 @@ const context = await chromium.launchPersistentContext(profile, {
   executablePath: chromiumPath(),
   args,
   headless: true,
-  viewport: { width: 480, height: 360 },
+  viewport: { width, height },
 });
 try {
   timings.launched = Date.now() - t0;
