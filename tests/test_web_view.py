@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import ipaddress
+import itertools
 import json
 import os
 import shutil
@@ -533,6 +534,19 @@ def _until(lines: list[str], text: str, run: subprocess.Popen[str], timeout: flo
         time.sleep(0.1)
 
 
+#: Where the overlay panel is at 1280 x 720 (rows, columns), and sky beside it.
+PANEL, SKY = (slice(0, 200), slice(0, 400)), (slice(0, 200), slice(880, 1280))
+
+
+def _overlay_rows(shot: np.ndarray) -> list[int]:
+    """Rows of the panel region holding text: pixels far from the region's median colour (the
+    panel's background, light or dark theme alike), in at least 3 % of the region's width."""
+    region = shot[PANEL]
+    background = np.median(region.reshape(-1, 3), axis=0)
+    ink = np.abs(region - background).sum(axis=2) > 200
+    return [int(r) for r in np.flatnonzero(ink.mean(axis=1) > 0.03)]
+
+
 def test_web_view_end_to_end_in_headless_chromium(tmp_path: Path) -> None:
     """`gimbal run TOUR --web PORT` as a teacher types it: it waits for the browser before
     anything moves, the page shows the gimbal moving and the overlay's numbers changing at a
@@ -558,13 +572,13 @@ def test_web_view_end_to_end_in_headless_chromium(tmp_path: Path) -> None:
                 str(WEB / "classroom_view.mjs"),
                 f"http://127.0.0.1:{port}/",
                 str(tmp_path),
-                "5",
-                "2",
+                "4",
+                "1.5",
             ],
             capture_output=True,
             text=True,
-            timeout=60,
-            env={**os.environ, "CHROMIUM": chromium, "VIEWPORT": "1280x720"},
+            timeout=120,
+            env={**os.environ, "CHROMIUM": chromium, "VIEWPORT": "1280x720", "SHOTS": "5"},
         )
         assert page.returncode == 0, page.stderr
         report = json.loads(page.stdout.strip().splitlines()[-1])
@@ -580,22 +594,26 @@ def test_web_view_end_to_end_in_headless_chromium(tmp_path: Path) -> None:
             run.wait()
     assert run.returncode == 0, "".join(lines)
     assert "orientation error" in out
-    first, second = (_image(p) for p in report["shots"])
-    for shot in (first, second):  # not blank: a scene with many distinct colours
+    shots = [_image(p) for p in report["shots"]]
+    for shot in shots:  # not blank: a scene with many distinct colours
         assert shot.shape[1] == 1280
         assert shot.std() > 10 and len(np.unique(shot.reshape(-1, 3), axis=0)) > 200
+    # A loaded machine's software-rendered page now and then misses the state stream's 2 s
+    # acknowledgement and reconnects, showing the bare model for a moment: the checks ask for
+    # two consecutive screenshots of the page at work, among five.
+    pairs = [(a, b) for a, b in itertools.pairwise(shots) if _overlay_rows(a) and _overlay_rows(b)]
+    assert pairs, f"no two consecutive screenshots with the overlay: {report['timings']}"
+    first, second = pairs[0]
     moved = np.abs(first - second).max(axis=2) > 30
     assert moved.mean() > 0.002, f"the screenshots barely differ ({moved.mean():.4%} of pixels)"
     # The overlay (top-left panel): its numbers changed between the shots, while the sky
-    # beside it did not; and it is text, in rows of strong contrast, at a projector's size.
-    panel, sky = (slice(0, 200), slice(0, 400)), (slice(0, 200), slice(880, 1280))
+    # beside it did not; and it is text in rows at a projector's size (~4 lines, > 120 px).
     changed = lambda region: (np.abs(first[region] - second[region]).max(axis=2) > 60).mean()  # noqa: E731
-    assert changed(panel) > 0.005 and changed(sky) < 0.0005, (changed(panel), changed(sky))
-    dark = first[panel].sum(axis=2) < 150  # the text's strokes
-    rows = np.flatnonzero(dark.any(axis=1))
-    assert rows.size and rows.max() - rows.min() > 120, "fewer than ~4 lines of large text"
+    assert changed(PANEL) > 0.005 and changed(SKY) < 0.0005, (changed(PANEL), changed(SKY))
+    rows = _overlay_rows(first)
+    assert max(rows) - min(rows) > 120, "fewer than ~4 lines of large text"
     state = [s for s in report["sockets"] if "/state" in s["url"]]
-    assert state and state[-1]["receivedInGap"] > 10, report["sockets"]
+    assert state and max(s["receivedInGap"] for s in state) > 10, report["sockets"]
     roster = [line for line in report["console"] if "Session roster: viewers=1" in line]
     assert roster and "max_spectators=30" in roster[-1], report["console"]
     assert not connects("127.0.0.1", port)

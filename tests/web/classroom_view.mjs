@@ -6,8 +6,8 @@
 //
 // Waits FIRST_S seconds of real time after the page loads (the WASM client fetches its assets
 // and the model, and SwiftShader compiles the shaders: a one-shot `--screenshot` with a virtual
-// time budget is unreliable), saves OUT_DIR/first.png, waits GAP_S more, saves OUT_DIR/second.png,
-// and prints one JSON line: the screenshots, every WebSocket the page opened (URL, frames
+// time budget is unreliable), saves OUT_DIR/first.png, waits GAP_S more, saves OUT_DIR/second.png
+// (and more with SHOTS=N), and prints one JSON line: the screenshots, every WebSocket the page opened (URL, frames
 // received, frames received during the gap, open at the end?) and the page's console lines.
 //
 // The browser is the machine's own (`command -v chromium`, or $CHROMIUM): playwright-core is
@@ -26,6 +26,8 @@ if (!url || !outDir) {
   process.exit(2);
 }
 const firstMs = Number(firstArg) * 1000;
+// SHOTS=N takes N screenshots GAP_S apart (default 2: first.png, second.png, then shotK.png).
+const count = Number(process.env.SHOTS ?? "2");
 // The page's size: a small window by default, a projector's with VIEWPORT=1280x720.
 const [width, height] = (process.env.VIEWPORT ?? "480x360").split("x").map(Number);
 const gapMs = Number(gapArg) * 1000;
@@ -81,18 +83,20 @@ try {
   await page.goto(url, { waitUntil: "load", timeout: 15000 });
   timings.loaded = Date.now() - t0;
   await page.waitForTimeout(firstMs);
-  const first = join(outDir, "first.png");
-  timings.firstStart = Date.now() - t0;
-  await page.screenshot({ path: first });
-  timings.first = Date.now() - t0;
-  gapStarted = true;
-  await page.waitForTimeout(gapMs);
-  const second = join(outDir, "second.png");
-  timings.secondStart = Date.now() - t0;
-  await page.screenshot({ path: second });
-  timings.second = Date.now() - t0;
+  const shots = [];
+  for (let k = 0; k < count; k += 1) {
+    if (k > 0) {
+      gapStarted = true;
+      await page.waitForTimeout(gapMs);
+    }
+    const shot = join(outDir, k === 0 ? "first.png" : k === 1 ? "second.png" : `shot${k}.png`);
+    timings[`shot${k}Start`] = Date.now() - t0;
+    await page.screenshot({ path: shot });
+    timings[`shot${k}`] = Date.now() - t0;
+    shots.push(shot);
+  }
   const title = await page.title();
-  console.log(JSON.stringify({ title, timings, shots: [first, second], sockets, console: consoleLines }));
+  console.log(JSON.stringify({ title, timings, shots, sockets, console: consoleLines }));
 } finally {
   await context.close();
   rmSync(profile, { recursive: true, force: true });
