@@ -44,17 +44,35 @@ def _run(tmp_path: Path, **options) -> dict[str, np.ndarray]:
 
 
 def _check(
-    log: dict[str, np.ndarray], speed_rms: float, push_sign: bool = True, window: int = 1
+    log: dict[str, np.ndarray],
+    speed_rms: float | None = None,
+    push_sign: bool = True,
+    integral_deg: float | None = None,
 ) -> None:
     t = log["t"]
-    w = window
     for j in range(3):
         meas, vel, effort = log[f"meas_{j}"], log[f"vel_{j}"], log[f"effort_{j}"]
-        # The reading's velocity against the slope of the readings' positions (central
-        # differences over ±``window`` ticks, exact for a constant acceleration; both
-        # quantised: 0.229 rpm = 1.37°/s, and a tick over two periods 4.4°/s).
-        slope = (meas[2 * w :] - meas[: -2 * w]) / (t[2 * w :] - t[: -2 * w])
-        assert np.sqrt(np.mean((vel[w:-w] - slope) ** 2)) < speed_rms, j
+        if speed_rms is not None:
+            # The reading's velocity against the slope of the readings' positions (central
+            # differences, exact for a constant acceleration; both quantised: 0.229 rpm =
+            # 1.37°/s, and a tick over two periods 4.4°/s).
+            slope = (meas[2:] - meas[:-2]) / (t[2:] - t[:-2])
+            assert np.sqrt(np.mean((vel[1:-1] - slope) ** 2)) < speed_rms, j
+        if integral_deg is not None:
+            # The velocities integrated over the run against where the positions went, at every
+            # tick. Unlike a slope between two readings this does not depend on when each one
+            # was taken: on hardware a reading is sampled when its request arrives, while the
+            # log's t is the tick's deadline, and a loaded host moves the one against the other
+            # by milliseconds (seen: a ±3-tick slope 10.4°/s RMS off a right velocity); those
+            # shifts only move each step's share of one integral. A wrong scale, unit or sign
+            # is off by a large part of the joint's travel.
+            steps = 0.5 * (vel[1:] + vel[:-1]) * np.diff(t)
+            went = np.concatenate([[0.0], np.cumsum(steps)])
+            # Bound: the velocity's quantum (1.37°/s) may bias the integral by up to half of it
+            # over the run (0.7°/s x ~2.5 s), so a part of the travel besides a fixed degree
+            # (seen: 0.2 to 1.0° for travels of 25 to 60°, under load).
+            bound = integral_deg + 0.05 * abs(meas[-1] - meas[0])
+            assert np.max(np.abs(went - (meas - meas[0]))) < bound, j
         assert np.all(np.abs(effort) <= 100.0)
         # From rest a motor must push the way the joint goes: the biggest effort of the move's
         # first third has the sign of the joint's travel.
@@ -109,11 +127,9 @@ def test_dynamixel_reads_velocity_and_effort_in_one_sync_read(tmp_path):
     # Velocity and effort come in the same Sync Read as position: no more packets a tick
     # (one Sync Read, one Sync Write a tick; connect and stop).
     assert packets["all"] == pytest.approx(packets["position"], rel=0.05)
-    # A reading is taken when its Sync Read reaches the emulator, while the log's t is the
-    # tick's deadline; on a loaded machine the two drift apart by a few milliseconds, a small
-    # part of the motion over ±3 ticks. The efforts' decoding (sign, scale) is checked exactly
-    # below.
-    _check(_log(tmp_path / "all.csv"), speed_rms=10.0, push_sign=False, window=3)
+    # The velocities against the motion by their integral (see _check); their decoding (sign,
+    # scale) and the efforts' are checked exactly below.
+    _check(_log(tmp_path / "all.csv"), push_sign=False, integral_deg=1.5)
 
 
 class KnownPlant(ProfilePlant):
