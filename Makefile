@@ -26,6 +26,7 @@ bench: $(BIN)/gimbal
 	$(BIN)/gimbal bench quaternion
 	$(BIN)/gimbal bench planner
 	$(BIN)/gimbal bench sim
+	$(BIN)/gimbal bench video
 
 clean:
 	rm -rf $(VENV) .pytest_cache .hypothesis .ruff_cache

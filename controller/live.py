@@ -28,6 +28,7 @@ commands the gimbal holds its pose with the servos' watchdog fed (``keep_alive``
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 from collections.abc import Callable, Iterator
@@ -44,6 +45,7 @@ from controller.errors import ConfigError, GimbalError
 from controller.loop import TrackingGuard, execute
 from controller.planner import plan
 from controller.registry import open_backend
+from controller.runlog import RunLog
 from controller.session import lead_for, overlay_hook, watch
 from controller.tour import FRAMES, parse_elementary, parse_tour
 
@@ -89,7 +91,9 @@ class Live:
 
     ``backend`` and ``backend_options`` as for ``gimbal run`` (``port``, ``baudrate``);
     ``web``: the classroom view's options (``session.run_tour``'s), or None; ``frame``: the
-    frame of bare turns (``"world"`` or ``"body"``).
+    frame of bare turns (``"world"`` or ``"body"``); ``log_dir``: each move's run log as
+    ``NNN.csv`` (+ sidecar, with the command) there, as ``gimbal run`` writes one, complete up
+    to a fault; None writes none.
     """
 
     def __init__(
@@ -99,10 +103,14 @@ class Live:
         frame: str = "world",
         web: Any = None,
         settle: float = 0.3,
+        log_dir: str | Path | None = None,
         **backend_options: Any,
     ) -> None:
         if frame not in FRAMES:
             raise ConfigError(f"--frame: expected world or body, got {frame!r}")
+        #: Where each move's run log goes (``001.csv``, ``002.csv``, ...), or None for none.
+        self.log_dir = Path(log_dir) if log_dir is not None else None
+        self.moves = 0
         self.cfg = config if isinstance(config, GimbalConfig) else load_config(config)
         self.backend_name = backend
         self.frame = frame
@@ -118,6 +126,10 @@ class Live:
     # -- lifecycle -----------------------------------------------------------------------
 
     def __enter__(self) -> Self:
+        if self.log_dir is not None:  # a folder that cannot take the logs: said before connecting
+            from controller.outputs import check_writable
+
+            check_writable(self.log_dir / "001.csv", "--log-dir", (".csv",))
         try:
             cfg = self.cfg
             device = open_backend(self.backend_name, cfg, 1.0 / cfg.rate_hz, **self._options)
@@ -294,16 +306,17 @@ class Live:
                     watched(state)
                 show(state)
 
-        result = execute(
-            trajectory,
-            self._device,
-            gimbal,
-            None,
-            lead_for(cfg, self.backend_name, self._device.supply_voltages),
-            self.settle,
-            on_tick=on_tick,
-            tracking=TrackingGuard.from_config(cfg),
-        )
+        with self._log(words) as log:
+            result = execute(
+                trajectory,
+                self._device,
+                gimbal,
+                log,
+                lead_for(cfg, self.backend_name, self._device.supply_voltages),
+                self.settle,
+                on_tick=on_tick,
+                tracking=TrackingGuard.from_config(cfg),
+            )
         if undo:
             self._history.pop()
         else:
@@ -319,6 +332,24 @@ class Live:
             f"measured ({what}) q = [{_vector(got)}], {error:.2f}° from the target "
             f"({result.duration:.2f} s)",
         ]
+
+    @contextmanager
+    def _log(self, words: str) -> Iterator[RunLog | None]:
+        """The next move's run log (claimed, then begun), or None without ``log_dir``."""
+        if self.log_dir is None:
+            yield None
+            return
+        self.moves += 1
+        meta = {
+            "live": {"command": words, "move": self.moves, "frame": self.frame},
+            "config": dataclasses.asdict(self.cfg),
+            "backend": self.backend_name,
+            "rate_hz": self.cfg.rate_hz,
+        }
+        path = self.log_dir / f"{self.moves:03d}.csv"
+        with RunLog(path, meta, extra=self.cfg.extra_readings) as log:
+            log.begin()
+            yield log
 
     def _product(self, target: _Target) -> str:
         return " · ".join(target.factors) if target.factors else "1 (home)"

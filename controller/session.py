@@ -81,11 +81,18 @@ def run_tour(
     view: bool = False,
     web: Any = None,
     pause: Callable[[Any], None] | None = None,
+    video_fps: float = 25.0,
+    video_size: tuple[int, int] = (480, 360),
     **backend_options: Any,
 ) -> Outcome:
-    """Plan ``tour`` from the gimbal's present pose and run it; see the module docstring."""
+    """Plan ``tour`` from the gimbal's present pose and run it; see the module docstring.
+    ``video``: an .mp4 or .gif of the run (sim only) at ``video_fps`` and ``video_size``
+    (width, height) [px], with the overlay of the classroom view."""
     if video is not None:
-        _check_video_format(video)
+        from sim.video import check_fps, check_size
+
+        check_fps(video_fps)
+        check_size(video_size)
     cfg = config if isinstance(config, GimbalConfig) else load_config(config)
     the_tour = tour if isinstance(tour, Tour) else load_tour(tour)
     rate = rate_hz if rate_hz is not None else cfg.rate_hz
@@ -122,6 +129,8 @@ def run_tour(
             web=web,
             trajectory=trajectory,
             title=the_tour.name,
+            video_fps=video_fps,
+            video_size=video_size,
         )
         lead = lead_for(cfg, backend, device.supply_voltages)
         run_log.meta["supply_voltages_v"] = device.supply_voltages
@@ -171,6 +180,8 @@ def watch(
     web: Any = None,
     trajectory: Trajectory | None = None,
     title: str | None = None,
+    video_fps: float = 25.0,
+    video_size: tuple[int, int] = (480, 360),
 ) -> Callable[[JointState], None] | None:
     """Enter what watches a run (a video recorder, MuJoCo's viewer, the classroom web view) on
     ``stack`` and return the per-tick hook for the loop, or None if nothing watches. ``web`` is
@@ -188,8 +199,11 @@ def watch(
         from sim.render import Recorder, choose_gl
 
         choose_gl()
-        Path(video).parent.mkdir(parents=True, exist_ok=True)
-        recorder = stack.enter_context(Recorder(str(video), model))
+        width, height = video_size
+        recorder = Recorder(str(video), model, video_fps, "oblique", width, height)
+        stack.enter_context(recorder)
+        if trajectory is not None:  # before the frame, so that each frame has its own numbers
+            calls.append(overlay_hook(recorder, trajectory, cfg, period=1.0 / video_fps))
         calls.append(lambda state: recorder.frame(device.data))
     if view:
         from sim.render import LiveView
@@ -251,11 +265,12 @@ OVERLAY_PERIOD_S = 0.1
 
 
 def overlay_hook(
-    page: Any, trajectory: Trajectory, cfg: GimbalConfig
+    page: Any, trajectory: Trajectory, cfg: GimbalConfig, period: float = OVERLAY_PERIOD_S
 ) -> Callable[[JointState], None]:
-    """A hook that fills the web view's overlay: run time, the step, the planned q and its ZYX
-    angles, the measured joint angles, and the orientation error (the payload's on the model,
-    FK of the servos on hardware) against the plan."""
+    """A hook that fills an overlay (``page.set_overlay(lines)``: the web view, a video) every
+    ``period`` [s of run time]: run time, the step, the planned q and its ZYX angles, the
+    measured joint angles, and the orientation error (the payload's on the model, FK of the
+    servos on hardware) against the plan."""
     from controller import quaternion as quat
     from controller import scalar
 
@@ -265,9 +280,9 @@ def overlay_hook(
     due = [-math.inf]
 
     def show(state: JointState) -> None:
-        if state.t < due[0] and state.t >= due[0] - OVERLAY_PERIOD_S:
+        if state.t + 1e-9 < due[0] and state.t >= due[0] - period:
             return  # (a new run's clock starts at 0 again: shown at once)
-        due[0] = state.t + OVERLAY_PERIOD_S
+        due[0] = state.t + period
         tick = trajectory.at(state.t)
         seg = trajectory.segments[tick.segment]
         where = f"waypoint {','.join(map(str, seg.waypoints))}" if seg.waypoints else "the start"
@@ -290,16 +305,3 @@ def overlay_hook(
         )
 
     return show
-
-
-def _check_video_format(video: str | Path) -> None:
-    """Refuse a video format that cannot be written before anything moves."""
-    if str(video).lower().endswith(".gif"):
-        return
-    try:
-        import imageio.v3  # noqa: F401
-    except ImportError:
-        raise ValueError(
-            f"--video {video}: MP4 needs imageio with ffmpeg (pip install imageio imageio-ffmpeg); "
-            "a .gif works without"
-        ) from None

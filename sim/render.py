@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import ctypes.util
 import os
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -24,6 +25,8 @@ __all__ = [
     "Recorder",
     "choose_gl",
     "render_frame",
+    "shadow_size",
+    "video_renderer",
 ]
 
 #: Cameras defined in models/gimbal.xml.
@@ -58,13 +61,44 @@ def render_frame(
         return renderer.render().copy()
 
 
+def shadow_size(size: tuple[int, int]) -> int:
+    """The shadow map [px] a frame of ``size`` needs: the smallest power of two at least twice
+    its larger side, 1024 to 4096 (the model's own, for the 1280 x 960 pictures). A software
+    renderer spends most of a small frame on the shadow map: 4096 -> 1024 halves the time of a
+    480 x 360 frame here, and changes its pixels by 0.2 levels of 255 on average."""
+    need = 2 * max(size)
+    return min(4096, max(1024, 1 << (need - 1).bit_length()))
+
+
+def video_renderer(model: object, size: tuple[int, int]) -> object:
+    """A ``mujoco.Renderer`` for video frames of ``size`` (width, height): the model's
+    offscreen buffer grown to fit (models/gimbal.xml has 1280 x 960) and its shadow map sized to
+    the frame (:func:`shadow_size`; the model's own is restored, for whatever renders next)."""
+    import mujoco
+
+    width, height = size
+    g, quality = model.vis.global_, model.vis.quality  # type: ignore[attr-defined]
+    g.offwidth, g.offheight = max(g.offwidth, width), max(g.offheight, height)
+    saved = quality.shadowsize
+    quality.shadowsize = shadow_size(size)
+    try:
+        return mujoco.Renderer(model, height=height, width=width)  # reads them now, once
+    finally:
+        quality.shadowsize = saved
+
+
 class Recorder:
-    """Frames of a run into an animated GIF (Pillow) or MP4 (imageio with ffmpeg, if installed).
+    """A run's frames into an MP4 or GIF (:class:`sim.video.VideoWriter`), with the run's
+    overlay drawn on each (:func:`sim.video.draw_overlay`).
 
     Usage::
 
-        with Recorder("run.gif", backend.model, fps=25) as rec:
+        with Recorder("run.mp4", backend.model, fps=25, size=(480, 360)) as rec:
+            ...; rec.set_overlay(["t = 1.20 s", ...])   # the lines now (session.overlay_hook)
             ...; rec.frame(backend.data)      # call every tick; keeps one frame per 1/fps s
+
+    Rendering happens on the caller's thread (the GL context is made there); encoding on the
+    writer's, so the two overlap.
     """
 
     def __init__(
@@ -76,55 +110,48 @@ class Recorder:
         width: int = 480,
         height: int = 360,
     ) -> None:
+        from sim.video import VideoWriter
+
         self.path, self.model, self.fps, self.camera = path, model, fps, camera
         self.width, self.height = width, height
-        self.frames: list[np.ndarray] = []
+        self.overlay: tuple[str, ...] = ()
+        self._writer = VideoWriter(path, fps, (width, height))
         self._next = 0.0
         self._renderer: object = None
 
-    def __enter__(self) -> Recorder:
-        import mujoco
+    @property
+    def frames(self) -> int:
+        """Frames written so far."""
+        return self._writer.frames
 
-        self._renderer = mujoco.Renderer(self.model, height=self.height, width=self.width)
+    def __enter__(self) -> Recorder:
+        self._renderer = video_renderer(self.model, (self.width, self.height))
+        try:
+            self._writer.__enter__()
+        except BaseException:
+            self._renderer.close()  # type: ignore[attr-defined]
+            raise
         return self
+
+    def set_overlay(self, lines: Sequence[str]) -> None:
+        """The lines drawn on the frames from now on (empty: none)."""
+        self.overlay = tuple(lines)
 
     def frame(self, data: object) -> None:
         """Render ``data`` if a frame is due at its simulated time."""
+        from sim.video import draw_overlay
+
         t = float(data.time)  # type: ignore[attr-defined]
         if t + 1e-9 < self._next:
             return
         self._next = t + 1.0 / self.fps
         self._renderer.update_scene(data, camera=self.camera)  # type: ignore[attr-defined]
-        self.frames.append(self._renderer.render().copy())  # type: ignore[attr-defined]
+        image = self._renderer.render()  # type: ignore[attr-defined]
+        self._writer.write(draw_overlay(image, self.overlay))
 
     def __exit__(self, *exc: object) -> None:
         self._renderer.close()  # type: ignore[attr-defined]
-        if self.frames:
-            self.save()
-
-    def save(self) -> None:
-        if self.path.lower().endswith(".gif"):
-            from PIL import Image
-
-            images = [Image.fromarray(f) for f in self.frames]
-            images[0].save(
-                self.path,
-                save_all=True,
-                append_images=images[1:],
-                duration=round(1000 / self.fps),
-                loop=0,
-            )
-            return
-        try:
-            import imageio.v3 as iio
-        except ImportError:
-            from controller.errors import ConfigError
-
-            raise ConfigError(
-                f"--video {self.path}: MP4 needs imageio with ffmpeg "
-                "(pip install imageio imageio-ffmpeg); a .gif works without"
-            ) from None
-        iio.imwrite(self.path, np.stack(self.frames), fps=self.fps)
+        self._writer.__exit__(*exc)  # type: ignore[arg-type]
 
 
 class LiveView:
@@ -145,7 +172,7 @@ class LiveView:
 
             raise ConfigError(
                 "--view: expected a desktop (DISPLAY or WAYLAND_DISPLAY), found none; "
-                "use --video FILE.gif to record the run headless instead"
+                "use --video FILE.mp4 to record it headless instead"
             )
         self.model, self.data = model, data
         self._viewer: object = None

@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import io
 
-from controller.bench import bus_bench, sim_bench
+import pytest
+
+from controller.bench import bus_bench, sim_bench, video_bench
 
 
 def test_bench_sim_reports_the_run_against_bare_physics():
@@ -32,3 +34,52 @@ def test_bench_bus_never_beats_the_wire():
         assert 0 < f["full"] <= f["limit"], name
         assert 0 < f["bare"] <= f["limit"], name
     assert "full/bare" in out.getvalue()
+
+
+def test_bench_video_reports_both_formats_against_bare_rendering(tmp_path):
+    """Ratios are not compared with the goal here (a noisy moment may hit either side); the
+    figures exist and are real. In a subprocess: rendering needs MUJOCO_GL chosen before
+    mujoco is first imported, and this process has imported it."""
+    import os
+    import re
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
+    done = subprocess.run(
+        [sys.executable, "-m", "controller.cli", "bench", "video", "--quick"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        cwd=tmp_path,
+        env=env,
+    )
+    assert done.returncode == 0, done.stderr
+    text = done.stdout
+    frames = int(re.search(r": (\d+) frames", text).group(1))
+    bare = float(re.search(r"bare rendering, one core +([\d.]+) s", text).group(1))
+    assert frames > 10 and bare > 0
+    for kind in ("mp4", "gif"):
+        pattern = rf"whole --video \.{kind} +([\d.]+) s += ([\d.]+)x bare +\(([\d.]+) MB\)"
+        row = re.search(pattern, text)
+        assert row, text
+        wall, ratio, megabytes = (float(g) for g in row.groups())
+        assert wall > 0 and megabytes > 0
+        assert abs(ratio - wall / bare) < 0.02  # the ratio is of the two printed times
+
+
+def test_one_core_pins_every_thread_and_restores_them():
+    import os
+    import threading
+
+    before = os.sched_getaffinity(0)
+    if len(before) < 2:
+        pytest.skip("one core only: nothing to pin")
+    seen: list[set[int]] = []
+    with video_bench.one_core() as core:
+        worker = threading.Thread(target=lambda: seen.append(os.sched_getaffinity(0)))
+        worker.start()
+        worker.join()
+        assert os.sched_getaffinity(0) == {core}
+    assert seen == [{core}]  # a thread started inside runs there too
+    assert os.sched_getaffinity(0) == before

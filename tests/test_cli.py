@@ -277,37 +277,3 @@ def test_cli_run_rate_the_sim_cannot_step_names_the_option(
     err = capsys.readouterr().err
     assert code == 2
     assert "--rate" in err or "rate_hz" in err, err
-
-
-def _imageio_missing() -> bool:
-    try:
-        import imageio  # noqa: F401
-    except ImportError:
-        return True
-    return False
-
-
-def test_cli_run_mp4_without_imageio_is_refused_before_the_run(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    if not _imageio_missing():
-        pytest.skip("imageio is installed: MP4 works")
-    if _gl_available(monkeypatch) is None:
-        pytest.skip("no headless GL: neither libEGL nor libOSMesa found (sim.render.choose_gl)")
-    tour = _write(
-        tmp_path / "one_move.toml",
-        '[[waypoint]]\nname = "yaw 30"\naxis_angle = { axis = [0, 0, 1], deg = 30 }\n',
-    )
-    log = tmp_path / "x.csv"
-    env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
-    done = subprocess.run(
-        [*_script(), "run", str(tour), "--log", str(log), "--video", str(tmp_path / "x.mp4")],
-        capture_output=True,
-        text=True,
-        timeout=300,
-        cwd=tmp_path,
-        env=env,
-    )
-    assert done.returncode == 2, done.stderr
-    assert "imageio" in done.stderr and len(done.stderr.splitlines()) == 1
-    assert not log.exists(), "the run went ahead before the video format was refused"

@@ -122,9 +122,10 @@ def test_undo_goes_back_to_the_target_before(live):
     assert live.go("undo")[0] == "q = 1 (home)"
 
 
-def test_a_piped_session_runs_to_the_end_of_its_input():
+def test_a_piped_session_runs_to_the_end_of_its_input(tmp_path):
+    logs = tmp_path / "live"
     proc = subprocess.run(
-        [sys.executable, "-m", "controller.cli", "live"],
+        [sys.executable, "-m", "controller.cli", "live", "--log-dir", str(logs)],
         input="z 45\nbody x 90\nnonsense\nwhere\nhome\n",
         capture_output=True,
         text=True,
@@ -138,6 +139,24 @@ def test_a_piped_session_runs_to_the_end_of_its_input():
     assert "refused: `nonsense`: unknown command 'nonsense'" in out
     assert out.rstrip().splitlines()[-1].startswith("measured (payload) q = [1.0000")
     assert proc.stderr == ""
+    # Each move is a run log of its own, as `gimbal run` writes one, naming its command.
+    import json
+
+    from controller.lessons.replay import read_run_log
+
+    assert f"each move is logged as {logs}/001.csv" in out
+    assert sorted(p.name for p in logs.glob("*.csv")) == ["001.csv", "002.csv", "003.csv"]
+    commands = [
+        json.loads((logs / f"00{k}.csv.json").read_text())["live"]["command"] for k in (1, 2, 3)
+    ]
+    assert commands == ["z 45", "body x 90", "home"]
+    second = read_run_log(logs / "002.csv")
+    end = np.array([second[f"plan_{c}"][-1] for c in "wxyz"])
+    expected = _scipy_q(
+        Rotation.from_euler("z", 45, degrees=True) * Rotation.from_euler("x", 90, degrees=True)
+    )
+    assert geodesic_angle(end, expected) < 1e-4  # the log's plan ends at the command's target
+    assert second["err_deg"][-1] < 0.5
 
 
 @pytest.mark.watchdog  # the servos' real 100 ms Bus Watchdog

@@ -88,6 +88,6 @@ def test_replay_bad_log_is_one_line(
     assert len(err) == 1 and needle in err[0], err
 
 
-def test_replay_video_must_be_gif(run_log: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["replay", str(run_log), "--video", "x.mp4"]) == 2
-    assert "GIF" in capsys.readouterr().err
+def test_replay_video_must_be_mp4_or_gif(run_log: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["replay", str(run_log), "--video", "x.avi"]) == 2
+    assert "expected a .mp4 or .gif file name" in capsys.readouterr().err

@@ -2,7 +2,7 @@
 
 Usage::
 
-    gimbal bench quaternion|planner|sim [--quick]
+    gimbal bench quaternion|planner|sim|bus|video [--quick]
 
 These machines are shared and noisy, so no figure here is absolute: every suite runs its
 baselines interleaved with our code in the same process and reports ratios. Tests never assert
@@ -21,6 +21,7 @@ SUITES: dict[str, str] = {
     "planner": "controller.bench.planner_bench",
     "sim": "controller.bench.sim_bench",
     "bus": "controller.bench.bus_bench",
+    "video": "controller.bench.video_bench",
 }
 
 

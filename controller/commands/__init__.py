@@ -181,6 +181,41 @@ def linger(page: Any, args: argparse.Namespace) -> None:
         page.stay_open()
 
 
+def add_video_arguments(
+    parser: argparse.ArgumentParser, what: str, size: str = "480x360", fps: float = 25.0
+) -> None:
+    """``--video F.mp4|F.gif``, ``--fps``, ``--size``: a video of the command's motion."""
+    parser.add_argument(
+        "--video", default=None, metavar="FILE", help=f"write {what} as an MP4 or GIF [sim only]"
+    )
+    parser.add_argument(
+        "--fps",
+        type=float,
+        default=None,
+        help=f"video frames per second, 1 to 60 (default {fps:g})",
+    )
+    parser.add_argument(
+        "--size",
+        default=None,
+        metavar="WxH",
+        help=f"video frame size in pixels, even, up to 1920x1080 (default {size})",
+    )
+    parser.set_defaults(video_defaults=(fps, size))
+
+
+def video_options(args: argparse.Namespace) -> dict[str, Any]:
+    """``video_fps`` and ``video_size`` from the flags above (checked: one line if wrong)."""
+    from sim.video import check_fps, parse_size
+
+    if args.video is None and (args.fps is not None or args.size is not None):
+        raise ValueError("--fps/--size: expected --video as well")
+    default_fps, default_size = args.video_defaults
+    fps = default_fps if args.fps is None else args.fps
+    check_fps(fps)
+    size = parse_size(default_size if args.size is None else args.size)
+    return {"video_fps": fps, "video_size": size}
+
+
 def add_bus_arguments(parser: argparse.ArgumentParser, with_backend: bool = False) -> None:
     """``--port`` and ``--baud`` of the servo bus, defaulting to the config's ``[dynamixel]``;
     ``with_backend``: the command also runs on the sim, so they need ``--backend dynamixel``."""

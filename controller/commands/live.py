@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 
 from controller.commands import add_bus_arguments, add_web_arguments, bus_options, web_options
 from controller.config import DEFAULT_CONFIG
@@ -34,6 +35,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         choices=("world", "body"),
         help="the axes of a bare turn such as `x 90`: the world's (default) or the payload's",
     )
+    p.add_argument(
+        "--log-dir",
+        default=None,
+        metavar="DIR",
+        help="each move's run log as DIR/001.csv, 002.csv, ... (default runs/live/<date-time>)",
+    )
+    p.add_argument("--no-log", action="store_true", help="write no run logs")
     add_bus_arguments(p, with_backend=True)
     add_web_arguments(p)
     p.set_defaults(handler=handle)
@@ -45,11 +53,21 @@ def handle(args: argparse.Namespace) -> int:
     interactive = sys.stdin.isatty()
     if interactive:
         import readline  # noqa: F401 - line editing and history for input()
+    if args.no_log and args.log_dir is not None:
+        raise ValueError("--log-dir/--no-log: expected one of them")
+    log_dir = None if args.no_log else args.log_dir or f"runs/live/{time.strftime('%Y%m%d-%H%M%S')}"
     with Live(
-        args.backend, args.config, args.frame, web=web_options(args), **bus_options(args)
+        args.backend,
+        args.config,
+        args.frame,
+        web=web_options(args),
+        log_dir=log_dir,
+        **bus_options(args),
     ) as live:
         for line in live.where():
             print(line)
+        if log_dir is not None:
+            print(f"each move is logged as {log_dir}/001.csv, 002.csv, ... (--no-log: none)")
         print("type a command (help lists them), quit to end")
         while True:
             try:

@@ -3,14 +3,23 @@
 Usage::
 
     gimbal replay runs/basic.csv                         # check it and print a summary
-    gimbal replay runs/basic.csv --video runs/basic-replay.gif
+    gimbal replay runs/basic.csv --video runs/basic-replay.mp4 [--fps 20] [--size 960x360]
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 
-from controller.commands import add_web_arguments, classroom_view, linger, web_options
+from controller.commands import (
+    add_video_arguments,
+    add_web_arguments,
+    classroom_view,
+    linger,
+    progress_bar,
+    video_options,
+    web_options,
+)
 from controller.config import DEFAULT_CONFIG
 from controller.lessons.replay import ReplaySummary
 
@@ -18,14 +27,16 @@ from controller.lessons.replay import ReplaySummary
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "replay",
-        help="replay a run log's planned and achieved poses on the model (optionally a GIF)",
+        help="replay a run log's planned and achieved poses on the model (a video, a viewer)",
         description="Places the MuJoCo model kinematically at the log's planned and measured "
         "joints, tick by tick (no physics): a run on the physical gimbal shown again, or "
         "compared with the sim.",
     )
     p.add_argument("log", help="run log CSV written by `gimbal run` or a lesson")
-    p.add_argument("--video", default=None, help="write planned | achieved side by side (.gif)")
-    p.add_argument("--fps", type=float, default=20.0, help="frames per second of the GIF")
+    add_video_arguments(p, "planned | achieved side by side", size="960x360", fps=20.0)
+    p.add_argument(
+        "--view", action="store_true", help="watch in MuJoCo's viewer, as recorded [desktop]"
+    )
     add_web_arguments(p)
     p.set_defaults(handler=handle)
 
@@ -34,8 +45,7 @@ def handle(args: argparse.Namespace) -> int:
     from controller.lessons.replay import read_run_log
 
     read_run_log(args.log)  # a bad file is one line, before the model loads
-    if not (0 < args.fps <= 100):
-        raise ValueError(f"--fps: expected 0 < fps <= 100, got {args.fps:g}")
+    video = video_options(args)
     from sim.render import choose_gl
 
     choose_gl()  # before anything imports mujoco: it picks its GL backend on import
@@ -43,7 +53,17 @@ def handle(args: argparse.Namespace) -> int:
 
     web_options(args)  # a stray --web-host etc. is refused before the model loads
     with classroom_view(args, DEFAULT_CONFIG) as page:
-        s = replay(args.log, args.video, fps=args.fps, web=page)
+        s = replay(
+            args.log,
+            args.video,
+            fps=video["video_fps"],
+            size=video["video_size"],
+            web=page,
+            view=args.view,
+            progress=progress_bar(sys.stderr),
+        )
+        if args.video and sys.stderr.isatty():
+            sys.stderr.write("\n")  # end the progress line
         _report(s)
         linger(page, args)
     return 0

@@ -20,6 +20,7 @@ from typing import Any
 
 from controller.commands import (
     add_bus_arguments,
+    add_video_arguments,
     add_web_arguments,
     bus_options,
     classroom_view,
@@ -27,6 +28,7 @@ from controller.commands import (
     print_table,
     progress_bar,
     step_prompt,
+    video_options,
     web_options,
 )
 from controller.config import DEFAULT_CONFIG
@@ -47,7 +49,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     run.add_argument("--rate", type=float, default=None, help="control rate [Hz] (config's)")
     run.add_argument("--log", default=None, help="run log CSV (default runs/<tour>.csv)")
     run.add_argument("--plot", default=None, help="write a PNG of the run")
-    run.add_argument("--video", default=None, help="render the run to a GIF (or MP4) [sim only]")
+    add_video_arguments(run, "the run with its overlay")
     add_web_arguments(run)
     run.add_argument(
         "--view", action="store_true", help="watch in MuJoCo's viewer, at real time [desktop]"
@@ -72,6 +74,7 @@ def handle(args: argparse.Namespace) -> int:
 
     options = bus_options(args)
     web_options(args)  # a stray --web-host etc. is refused before anything else
+    video = video_options(args)
     tour, cfg = load_tour(args.tour), load_config(args.config)
     with _sigterm_as_interrupt(), classroom_view(args, cfg) as page:
         outcome = run_tour(
@@ -86,6 +89,7 @@ def handle(args: argparse.Namespace) -> int:
             web=page,
             progress=None if args.step else progress_bar(sys.stderr),
             pause=step_prompt() if args.step else None,
+            **video,
             **options,
         )
         if sys.stderr.isatty() and not args.step:

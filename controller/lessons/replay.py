@@ -14,6 +14,7 @@ log from another gimbal geometry is caught. Joint angles in the log are degrees.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -62,16 +63,25 @@ def replay(
     log_path: str | Path,
     video: str | Path | None = None,
     fps: float = 20.0,
-    width: int = 360,
-    height: int = 270,
+    size: tuple[int, int] = (960, 360),
     web: Any = None,
+    view: bool = False,
+    progress: Callable[[float, float], None] | None = None,
 ) -> ReplaySummary:
-    """Replay ``log_path`` on the model; with ``video`` (.gif) write planned | achieved frames;
-    with ``web`` (``sim.web_view.WebView`` options) show the achieved joints live in browsers,
-    at the pace they were recorded."""
+    """Replay ``log_path`` on the model; with ``video`` (.mp4 or .gif) write planned | achieved
+    side by side, ``size`` (width, height) [px] the whole frame, with the log's numbers in an
+    overlay; with ``web`` (``sim.web_view.WebView`` options, or an open one) show the achieved
+    joints live in browsers, and with ``view`` in MuJoCo's desktop viewer, at the pace they were
+    recorded. ``progress(t, total)`` is called as the video's frames are made."""
     log = read_run_log(log_path)
-    if video is not None and not str(video).lower().endswith(".gif"):
-        raise ConfigError(f"--video {video}: replay writes a GIF (name it .gif)")
+    if video is not None:
+        from sim.video import VideoWriter
+
+        writer = VideoWriter(video, fps, size)  # checks the name, rate and size first
+        if size[0] % 4:
+            raise ConfigError(
+                f"--size: expected a width divisible by 4 (two even halves), got {size[0]}"
+            )
     from sim.mujoco_backend import MujocoBackend
 
     t = log["t"]
@@ -83,30 +93,13 @@ def replay(
     for k in range(len(t)):
         sim.set_joint_positions(meas[k])
         err = max(err, math.degrees(float(quat.angle(sim.read().payload, fk[k]))))
+    if view:
+        _replay_in_desktop_viewer(sim, t, meas)
     if web is not None:
         _replay_in_browsers(sim.model, t, meas, log, web)
-    frames: list[np.ndarray] = []
+    frames = 0
     if video is not None:
-        from controller.lessons.pictures import render_poses
-
-        keep = np.flatnonzero(np.diff(np.floor(t * fps), prepend=-1) > 0)
-        left = render_poses(planned[keep], width=width, height=height)
-        right = render_poses(meas[keep], width=width, height=height)
-        frames = [np.concatenate([a, b], axis=1) for a, b in zip(left, right, strict=True)]
-        from PIL import Image, ImageDraw
-
-        Path(video).parent.mkdir(parents=True, exist_ok=True)
-        images = []
-        for k, f in zip(keep, frames, strict=True):
-            image = Image.fromarray(f)
-            draw = ImageDraw.Draw(image)
-            draw.text((8, 8), f"planned   t = {t[k]:.2f} s", fill=(0, 0, 0))
-            label = f"achieved (measured joints)  err {log['err_deg'][k]:.2f} deg"
-            draw.text((width + 8, 8), label, fill=(0, 0, 0))
-            images.append(image)
-        images[0].save(
-            str(video), save_all=True, append_images=images[1:], duration=round(1000 / fps), loop=0
-        )
+        frames = _replay_video(writer, t, planned, meas, log, progress)
     return ReplaySummary(
         log=Path(log_path),
         ticks=len(t),
@@ -114,9 +107,66 @@ def replay(
         max_err_deg=float(log["err_deg"].max()),
         final_err_deg=float(log["err_deg"][-1]),
         max_replay_err_deg=err,
-        frames=len(frames),
+        frames=frames,
         video=Path(video) if video else None,
     )
+
+
+def _replay_video(
+    writer: Any,
+    t: np.ndarray,
+    planned: np.ndarray,
+    meas: np.ndarray,
+    log: dict[str, np.ndarray],
+    progress: Callable[[float, float], None] | None,
+) -> int:
+    """Planned | achieved, one frame per 1/fps of the log, each with its overlay; frames made
+    as they are written (rendering here, encoding on the writer's thread)."""
+    from sim.mujoco_backend import MujocoBackend
+    from sim.render import video_renderer
+    from sim.video import draw_overlay, draw_text
+
+    half = (writer.size[0] // 2, writer.size[1])
+    keep = np.flatnonzero(np.diff(np.floor(t * writer.fps + 1e-6), prepend=-1) > 0)
+    q_plan = np.stack([log[f"plan_{c}"] for c in "wxyz"], axis=1)
+    sides = [MujocoBackend(quantize=False), MujocoBackend(quantize=False)]
+    renderers = [video_renderer(side.model, half) for side in sides]
+    total = float(t[keep[-1]] - t[0])
+    try:
+        with writer:
+            for n, k in enumerate(keep):
+                images = []
+                for side, renderer, joints in zip(sides, renderers, (planned, meas), strict=True):
+                    side.set_joint_positions(joints[k])
+                    renderer.update_scene(side.data, camera="oblique")  # type: ignore[attr-defined]
+                    images.append(renderer.render())  # type: ignore[attr-defined]
+                frame = np.concatenate(images, axis=1)
+                segment = int(log["segment"][k])
+                draw_overlay(frame, _overlay_lines(t[k], segment, q_plan[k], meas[k], log, k))
+                draw_text(frame, (6, 4), "planned")
+                draw_text(frame, (half[0] + 6, 4), "achieved (measured joints)")
+                writer.write(frame)
+                if progress is not None and n % 10 == 0:
+                    progress(float(t[k] - t[0]), total)
+    finally:
+        for renderer in renderers:
+            renderer.close()  # type: ignore[attr-defined]
+    if progress is not None:
+        progress(total, total)
+    return writer.frames
+
+
+def _replay_in_desktop_viewer(sim: Any, t: np.ndarray, joints: np.ndarray) -> None:
+    """The measured joints in MuJoCo's desktop viewer, at the recorded pace (no physics)."""
+    from sim.render import LiveView
+
+    sim.set_joint_positions(joints[0])
+    sim.data.time = float(t[0])
+    with LiveView(sim.model, sim.data) as view:
+        for k in range(len(t)):
+            sim.set_joint_positions(joints[k])
+            sim.data.time = float(t[k])
+            view.frame()
 
 
 def _replay_in_browsers(
