@@ -253,11 +253,17 @@ def _step_labeller(
         if i != shown[0]:
             shown[0] = i
             seg = trajectory.segments[i]
-            where = f"waypoint {','.join(map(str, seg.waypoints))}" if seg.waypoints else ""
             verb = "->" if seg.kind == "move" else "hold"
-            page.set_label(f"{prefix}{verb} {seg.name or where}".strip())
+            page.set_label(f"{prefix}{verb} {_step_name(seg, '')}".strip())
 
     return label
+
+
+def _step_name(seg: Any, unnamed: str) -> str:
+    """A segment's waypoint name, else its waypoint numbers, else ``unnamed``."""
+    if seg.name:
+        return str(seg.name)
+    return f"waypoint {','.join(map(str, seg.waypoints))}" if seg.waypoints else unnamed
 
 
 #: How often [s of run time] the overlay's numbers change: a person reads ~10 updates a second.
@@ -285,8 +291,7 @@ def overlay_hook(
         due[0] = state.t + period
         tick = trajectory.at(state.t)
         seg = trajectory.segments[tick.segment]
-        where = f"waypoint {','.join(map(str, seg.waypoints))}" if seg.waypoints else "the start"
-        step = f"{'move to' if seg.kind == 'move' else 'hold at'} {seg.name or where}"
+        step = f"{'move to' if seg.kind == 'move' else 'hold at'} {_step_name(seg, 'the start')}"
         achieved = state.payload if state.payload is not None else forward(state.position)
         error = math.degrees(scalar.angle(tick.q, achieved))
         yaw, pitch, roll = (math.degrees(a) for a in quat.to_euler(tick.q, "ZYX"))
@@ -297,7 +302,8 @@ def overlay_hook(
         page.set_overlay(
             [
                 f"t = {state.t:.2f} s    step {tick.segment + 1} of {n}: {step}",
-                f"q planned = [{w:.4f}, {x:.4f}, {y:.4f}, {z:.4f}]",
+                # A space for a plus: the line keeps its width as signs change (the panel fits it).
+                f"q planned = [{w: .4f}, {x: .4f}, {y: .4f}, {z: .4f}]",
                 f"ZYX: yaw {yaw:.1f}°, pitch {pitch:.1f}°, roll {roll:.1f}°",
                 f"joints: {joints}",
                 f"error: {error:.2f}° ({'payload' if state.payload is not None else 'FK'} vs plan)",
