@@ -113,3 +113,46 @@ def test_a_hardware_run_is_mirrored_from_its_measured_joints(tmp_path, monkeypat
     measured = np.radians(np.stack([log[f"meas_{j}"] for j in range(3)], axis=1))
     assert len(mirrored) == len(measured)
     np.testing.assert_allclose(np.stack(mirrored), measured, atol=1e-9)
+
+
+def test_a_lesson_keeps_its_view_open_after_the_results_until_ctrl_c(tmp_path) -> None:
+    """`gimbal lesson NAME --web`: the lesson's table is printed, then the view stays up (its
+    last pose) until Ctrl-C, which ends the command normally."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    root = Path(__file__).resolve().parent.parent
+    args = ["lesson", "composition", "--quick", "--out", str(tmp_path), "--web", str(port)]
+    lesson = subprocess.Popen(
+        [sys.executable, "-m", "controller.cli", *args, "--no-wait"],
+        cwd=root,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")},
+    )
+    try:
+        assert lesson.stderr is not None
+        seen = []
+        deadline = time.monotonic() + 300
+        while not any("stays open" in line for line in seen):
+            assert time.monotonic() < deadline and lesson.poll() is None, "".join(seen)
+            seen.append(lesson.stderr.readline())
+        with socket.socket() as probe:
+            probe.settimeout(2)
+            probe.connect(("127.0.0.1", port))  # still up after the lesson's results
+        lesson.send_signal(signal.SIGINT)
+        out, _ = lesson.communicate(timeout=30)
+    finally:
+        if lesson.poll() is None:
+            lesson.kill()
+            lesson.wait()
+    assert lesson.returncode == 0, "".join(seen)  # every check of the lesson held
+    assert "check" in out and "library" in out  # the results table came first
