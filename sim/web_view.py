@@ -329,8 +329,10 @@ class WebView:
         """Keep the view open (showing the last pose) until Ctrl-C; then return normally."""
         if self._handle is None:
             return
-        self._say(f"the run is over; the classroom view stays open at {self.url}: Ctrl-C closes it")
-        try:
+        try:  # said inside: a Ctrl-C the moment after the line is read is this one's
+            self._say(
+                f"the run is over; the classroom view stays open at {self.url}: Ctrl-C closes it"
+            )
             while self._handle.is_running():
                 time.sleep(POLL_S)
         except KeyboardInterrupt:
