@@ -17,7 +17,6 @@ import signal
 import socket
 import subprocess
 import sys
-import textwrap
 import threading
 import time
 from pathlib import Path
@@ -482,28 +481,14 @@ def test_web_bind_refuses_a_viewer_that_binds_by_itself(gimbal, monkeypatch) -> 
 
 # -------------------------------------------------------------- end to end in headless Chromium
 
-E2E_TOUR = """
-name = "web view e2e"
-[[waypoint]]
-euler = { seq = "ZYX", deg = [70, 0, 0] }
-duration = 2.5
-[[waypoint]]
-euler = { seq = "ZYX", deg = [-40, 30, 0] }
-duration = 2.5
-[[waypoint]]
-euler = { seq = "ZYX", deg = [20, -25, 40] }
-duration = 2.5
-[[waypoint]]
-euler = { seq = "ZYX", deg = [-70, 10, -35] }
-duration = 2.5
-[[waypoint]]
-euler = { seq = "ZYX", deg = [50, 25, 20] }
-duration = 2.5
-[[waypoint]]
-euler = { seq = "ZYX", deg = [0, 0, 0] }
-duration = 2.5
-hold = 1
-"""
+#: Six poses, three times over at 5 s a move: long enough (90 s) that the motion is still on
+#: when a loaded machine's software-rendered page has taken its screenshots (seconds each); the
+#: test ends the run with Ctrl-C once they are taken.
+E2E_POSES = [(70, 0, 0), (-40, 30, 0), (20, -25, 40), (-70, 10, -35), (50, 25, 20), (0, 0, 0)]
+E2E_TOUR = 'name = "web view e2e"\n' + "".join(
+    f'[[waypoint]]\neuler = {{ seq = "ZYX", deg = [{a}, {b}, {c}] }}\nduration = 5.0\n'
+    for a, b, c in E2E_POSES * 3
+)
 
 
 def _free_port() -> int:
@@ -549,15 +534,15 @@ def _overlay_rows(shot: np.ndarray) -> list[int]:
 
 def test_web_view_end_to_end_in_headless_chromium(tmp_path: Path) -> None:
     """`gimbal run TOUR --web PORT` as a teacher types it: it waits for the browser before
-    anything moves, the page shows the gimbal moving and the overlay's numbers changing at a
-    projector's size, and the view stays open after the run until Ctrl-C."""
+    anything moves, and the page shows the gimbal moving and the overlay's numbers changing
+    at a projector's size."""
     chromium = shutil.which("chromium")
     if chromium is None:
         pytest.skip("Debian's chromium is not installed (apt-get install -y chromium)")
     if shutil.which("node") is None or not (WEB / "node_modules" / "playwright-core").is_dir():
         pytest.skip("playwright-core is not installed (cd tests/web && npm ci)")
     tour = tmp_path / "e2e.toml"
-    tour.write_text(textwrap.dedent(E2E_TOUR))
+    tour.write_text(E2E_TOUR)
     port = _free_port()
     run = _gimbal_cli("run", str(tour), "--log", str(tmp_path / "e2e.csv"), "--web", str(port))
     assert run.stderr is not None
@@ -583,27 +568,27 @@ def test_web_view_end_to_end_in_headless_chromium(tmp_path: Path) -> None:
         assert page.returncode == 0, page.stderr
         report = json.loads(page.stdout.strip().splitlines()[-1])
         assert any("a browser is watching: starting" in line for line in lines), lines
-        # The run ends; the view stays up until Ctrl-C, which then ends the command normally.
-        _until(lines, "the classroom view stays open", run, 60)
-        assert connects("127.0.0.1", port)
+        # Still moving (the stay-open after a run is tested without a browser, above): Ctrl-C
+        # stops it the deliberate way, and the server goes with it.
+        assert run.poll() is None, "the run ended before the screenshots were taken"
         run.send_signal(signal.SIGINT)
-        out, _ = run.communicate(timeout=20)
+        run.communicate(timeout=30)
     finally:
         if run.poll() is None:
             run.kill()
             run.wait()
-    assert run.returncode == 0, "".join(lines)
-    assert "orientation error" in out
+    assert run.returncode == 130, "".join(lines)
+    assert any("gimbal run: interrupted" in line for line in lines), lines
     shots = [_image(p) for p in report["shots"]]
-    for shot in shots:  # not blank: a scene with many distinct colours
-        assert shot.shape[1] == 1280
-        assert shot.std() > 10 and len(np.unique(shot.reshape(-1, 3), axis=0)) > 200
-    # A loaded machine's software-rendered page now and then misses the state stream's 2 s
-    # acknowledgement and reconnects, showing the bare model for a moment: the checks ask for
-    # two consecutive screenshots of the page at work, among five.
+    assert all(shot.shape[1] == 1280 for shot in shots)
+    # On a loaded machine the software-rendered page may still be starting at the first
+    # screenshot (black, or the bare model with no state yet: both seen), or reconnect for a
+    # moment: the checks ask for two consecutive screenshots of the page at work, among five.
     pairs = [(a, b) for a, b in itertools.pairwise(shots) if _overlay_rows(a) and _overlay_rows(b)]
     assert pairs, f"no two consecutive screenshots with the overlay: {report['timings']}"
     first, second = pairs[0]
+    for shot in (first, second):  # not blank: a scene with many distinct colours
+        assert shot.std() > 10 and len(np.unique(shot.reshape(-1, 3), axis=0)) > 200
     moved = np.abs(first - second).max(axis=2) > 30
     assert moved.mean() > 0.002, f"the screenshots barely differ ({moved.mean():.4%} of pixels)"
     # The overlay (top-left panel): its numbers changed between the shots, while the sky
