@@ -93,7 +93,7 @@ class Recorder:
 
     Usage::
 
-        with Recorder("run.mp4", backend.model, fps=25, size=(480, 360)) as rec:
+        with Recorder("run.mp4", backend.model, fps=25, width=480, height=360) as rec:
             ...; rec.set_overlay(["t = 1.20 s", ...])   # the lines now (session.overlay_hook)
             ...; rec.frame(backend.data)      # call every tick; keeps one frame per 1/fps s
 

@@ -7,9 +7,10 @@ Usage::
         for frame in frames:                       # (360, 480, 3) uint8 RGB
             video.write(draw_overlay(frame, ["t = 1.20 s", "error: 0.12°"]))
 
-Frames stream to the encoder through a short queue: memory stays a few frames whatever the
-length of the run, and a run that stops on a fault leaves a playable file up to that frame
-(the writer always finishes the file on exit). A GIF gets a palette per frame, made on the
+Frames stream to the encoder through a short queue (an MP4 holds a few frames in memory
+whatever the length of the run; a GIF, written at the end, one byte a pixel of each), and a run
+that stops on a fault leaves a playable file up to that frame (the writer always finishes the
+file on exit). A GIF gets a palette per frame, made on the
 encoder's thread; it is several times the size of the MP4 (the basic tour: ~10 MB against
 ~0.4 MB), so MP4 is the format to share.
 """
