@@ -504,11 +504,13 @@ def _image(path: str) -> np.ndarray:
     return rgb[: int(rgb.shape[0] * 0.9)]  # the scene; the viewer's status bar (FPS, KiB/s) cut
 
 
-def _lines_of(stream) -> list[str]:  # type: ignore[no-untyped-def]
-    """Lines read from ``stream`` by a thread, as they come."""
+def _lines_of(stream) -> tuple[list[str], threading.Thread]:  # type: ignore[no-untyped-def]
+    """Lines read from ``stream`` by a thread, as they come, and the thread (it ends at the
+    stream's end). The only reader of that stream: a second one would take lines from it."""
     lines: list[str] = []
-    threading.Thread(target=lambda: lines.extend(stream), daemon=True).start()
-    return lines
+    reader = threading.Thread(target=lambda: lines.extend(stream), daemon=True)
+    reader.start()
+    return lines, reader
 
 
 def _until(lines: list[str], text: str, run: subprocess.Popen[str], timeout: float) -> None:
@@ -546,7 +548,7 @@ def test_web_view_end_to_end_in_headless_chromium(tmp_path: Path) -> None:
     port = _free_port()
     run = _gimbal_cli("run", str(tour), "--log", str(tmp_path / "e2e.csv"), "--web", str(port))
     assert run.stderr is not None
-    lines = _lines_of(run.stderr)
+    lines, reader = _lines_of(run.stderr)
     try:
         _until(lines, "waiting for a browser", run, 30)
         time.sleep(1.0)
@@ -572,7 +574,8 @@ def test_web_view_end_to_end_in_headless_chromium(tmp_path: Path) -> None:
         # stops it the deliberate way, and the server goes with it.
         assert run.poll() is None, "the run ended before the screenshots were taken"
         run.send_signal(signal.SIGINT)
-        run.communicate(timeout=30)
+        run.wait(timeout=30)
+        reader.join(10)  # its last lines (not communicate(): that would read them instead)
     finally:
         if run.poll() is None:
             run.kill()
