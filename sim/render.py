@@ -119,11 +119,6 @@ class Recorder:
         self._next = 0.0
         self._renderer: object = None
 
-    @property
-    def frames(self) -> int:
-        """Frames written so far."""
-        return self._writer.frames
-
     def __enter__(self) -> Recorder:
         self._renderer = video_renderer(self.model, (self.width, self.height))
         try:

@@ -85,11 +85,10 @@ def bare_rendering(poses: np.ndarray, size: tuple[int, int]) -> float:
 def frame_poses(log_path: Path, fps: float) -> np.ndarray:
     """The measured joints [rad] of the log's row at each frame time (the recorder's schedule:
     the first tick at or after each k / fps)."""
-    from controller.lessons.replay import read_run_log
+    from controller.lessons.replay import frame_ticks, read_run_log
 
     log = read_run_log(log_path)
-    t = log["t"]
-    keep = np.flatnonzero(np.diff(np.floor(t * fps + 1e-6), prepend=-1) > 0)
+    keep = frame_ticks(log["t"], fps)
     return np.radians(np.stack([log[f"meas_{j}"][keep] for j in range(3)], axis=1))
 
 

@@ -112,6 +112,12 @@ def replay(
     )
 
 
+def frame_ticks(t: np.ndarray, fps: float) -> np.ndarray:
+    """Indices of the log's rows that are video frames at ``fps``: the first tick at or after
+    each k / fps (the recorder's schedule)."""
+    return np.flatnonzero(np.diff(np.floor(t * fps + 1e-6), prepend=-1) > 0)
+
+
 def _replay_video(
     writer: Any,
     t: np.ndarray,
@@ -127,7 +133,7 @@ def _replay_video(
     from sim.video import draw_overlay, draw_text
 
     half = (writer.size[0] // 2, writer.size[1])
-    keep = np.flatnonzero(np.diff(np.floor(t * writer.fps + 1e-6), prepend=-1) > 0)
+    keep = frame_ticks(t, writer.fps)
     q_plan = np.stack([log[f"plan_{c}"] for c in "wxyz"], axis=1)
     sides = [MujocoBackend(quantize=False), MujocoBackend(quantize=False)]
     renderers = [video_renderer(side.model, half) for side in sides]
