@@ -138,9 +138,10 @@ def run_tour(
             sim_imu = hooks.enter_context(SimImu(device, imu_cfg.sensor, effects))
             sensor = sim_imu.sensor
         elif imu_cfg is not None:
-            from controller.imu import SerialImu
+            from controller.imu.process import ImuProcess
 
-            sensor = hooks.enter_context(SerialImu(imu_cfg.sensor, imu_cfg.port))
+            # In a process of its own: its wake-ups never take the interpreter from the loop.
+            sensor = hooks.enter_context(ImuProcess(imu_cfg.sensor, imu_cfg.port))
         trajectory = plan(
             the_tour, cfg.motion_limits(), gimbal, start_joints=device.read().position
         )

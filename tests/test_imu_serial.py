@@ -1,5 +1,7 @@
-"""The IMU reader (``controller.imu.SerialImu``) over a real pseudo-terminal, through pyserial,
-against the emulator (``sim.imu_emulator``) of both sensors, with the faults of real ones.
+"""The IMU readers over a real pseudo-terminal, through pyserial, against the emulator
+(``sim.imu_emulator``) of both sensors, with the faults of real ones: each test runs with the
+reader thread in this process (``controller.imu.SerialImu``, the simulation's) and in a process
+of its own (``controller.imu.process.ImuProcess``, a run's on hardware).
 
 Judged against the emulator's source and effects composed here with scipy (not the code's own
 quaternion functions), and against what the emulator records it sent.
@@ -17,10 +19,16 @@ from scipy.spatial.transform import Rotation
 
 from controller.errors import ImuError
 from controller.imu import SerialImu
+from controller.imu.process import ImuProcess
 from sim.imu_emulator import ImuEffects, ImuEmulator, OrientationHistory
 from tests.helpers import from_scipy, geodesic_angle
 
 MOUNT = tuple(from_scipy(Rotation.from_euler("xyz", [180, 0, 90], degrees=True).as_quat()))
+
+
+@pytest.fixture(params=[SerialImu, ImuProcess], ids=["thread", "process"])
+def Reader(request):  # a class
+    return request.param
 
 
 def payload(t: float) -> tuple[float, ...]:
@@ -40,9 +48,9 @@ def expected(t: float, yaw_deg: float, mount) -> np.ndarray:
 
 
 @pytest.mark.parametrize("sensor", ["bno08x-rvc", "bno055"])
-def test_readings_are_the_payload_seen_through_mount_and_heading(sensor):
+def test_readings_are_the_payload_seen_through_mount_and_heading(sensor, Reader):
     effects = ImuEffects(mounting=MOUNT, world_yaw_deg=-35.0)
-    with ImuEmulator(sensor, payload, effects) as emu, SerialImu(sensor, emu.port) as imu:
+    with ImuEmulator(sensor, payload, effects) as emu, Reader(sensor, emu.port) as imu:
         assert imu.wait_for(imu.frames + 30, 2.0)
         imu.check()
         reading = imu.latest()
@@ -54,8 +62,8 @@ def test_readings_are_the_payload_seen_through_mount_and_heading(sensor):
         assert emu.sent >= 30
 
 
-def test_rvc_frames_come_at_100_hz_with_consecutive_indexes():
-    with ImuEmulator("bno08x-rvc", payload) as emu, SerialImu("bno08x-rvc", emu.port) as imu:
+def test_rvc_frames_come_at_100_hz_with_consecutive_indexes(Reader):
+    with ImuEmulator("bno08x-rvc", payload) as emu, Reader("bno08x-rvc", emu.port) as imu:
         first = imu.latest()
         assert imu.wait_for(imu.frames + 50, 2.0)
         last = imu.latest()
@@ -63,13 +71,13 @@ def test_rvc_frames_come_at_100_hz_with_consecutive_indexes():
         assert n >= 50
         # Stamped on arrival: the rate the emulator paced, within scheduling jitter.
         assert (last.t - first.t) / n == pytest.approx(0.01, rel=0.3)
-        assert imu.rvc.stats.missed == 0
+        assert imu.stats.missed == 0
 
 
-def test_noise_has_the_rms_asked_for():
+def test_noise_has_the_rms_asked_for(Reader):
     effects = ImuEffects(noise_deg=0.3, seed=4)
     still = lambda t: (1.0, 0.0, 0.0, 0.0)  # noqa: E731
-    with ImuEmulator("bno08x-rvc", still, effects) as emu, SerialImu("bno08x-rvc", emu.port) as imu:
+    with ImuEmulator("bno08x-rvc", still, effects) as emu, Reader("bno08x-rvc", emu.port) as imu:
         angles = []
         for _ in range(200):
             n = imu.frames
@@ -78,11 +86,11 @@ def test_noise_has_the_rms_asked_for():
     assert np.sqrt(np.mean(np.square(angles))) == pytest.approx(0.3, rel=0.25)
 
 
-def test_dropped_and_corrupt_frames_are_counted_and_skipped():
+def test_dropped_and_corrupt_frames_are_counted_and_skipped(Reader):
     effects = ImuEffects(drop=0.1, corrupt=0.1, seed=7)
     with (
         ImuEmulator("bno08x-rvc", payload, effects) as emu,
-        SerialImu("bno08x-rvc", emu.port) as imu,
+        Reader("bno08x-rvc", emu.port) as imu,
     ):
         assert imu.wait_for(imu.frames + 150, 4.0)
         err = geodesic_angle(imu.latest().q, expected(imu.latest().t, 0.0, (1, 0, 0, 0)))
@@ -91,15 +99,16 @@ def test_dropped_and_corrupt_frames_are_counted_and_skipped():
         deadline = time.monotonic() + 5.0  # until the reader has read all it will: quiet 0.1 s
         seen_bytes, quiet_since = -1, time.monotonic()
         while time.monotonic() < deadline and time.monotonic() - quiet_since < 0.1:
-            if imu.rvc.stats.bytes != seen_bytes:
-                seen_bytes, quiet_since = imu.rvc.stats.bytes, time.monotonic()
+            if imu.stats.bytes != seen_bytes:
+                seen_bytes, quiet_since = imu.stats.bytes, time.monotonic()
             time.sleep(0.01)
-        stats = imu.rvc.stats
+        stats = imu.stats
         assert emu.dropped > 5 and emu.corrupted > 5
         # The frames sent before the port was opened never reached it (pyserial flushes the
-        # input on open): the reader saw the emulator's record from some frame on.
+        # input on open; a reader process opens it once its interpreter has started, ~0.3 s
+        # in): the reader saw the emulator's record from some frame on, whole frames only.
         lost, rest = divmod(19 * emu.sent - stats.bytes, 19)
-        assert rest == 0 and 0 <= lost <= 3
+        assert rest == 0 and 0 <= lost < len(emu.record)
         on_wire = [i for i, k in enumerate(emu.record) if k != "dropped"]  # their positions
         seen = emu.record[on_wire[lost] :]
         good = [i for i, k in enumerate(seen) if k == "sent"]
@@ -112,18 +121,18 @@ def test_dropped_and_corrupt_frames_are_counted_and_skipped():
         assert "bad checksums" in imu.problems()
 
 
-def test_bno055_bus_over_runs_are_resent_and_counted():
+def test_bno055_bus_over_runs_are_resent_and_counted(Reader):
     effects = ImuEffects(overrun=0.3, seed=3)
-    with ImuEmulator("bno055", payload, effects) as emu, SerialImu("bno055", emu.port) as imu:
+    with ImuEmulator("bno055", payload, effects) as emu, Reader("bno055", emu.port) as imu:
         assert imu.wait_for(imu.frames + 50, 4.0)
-        assert imu.bno055.stats.overruns >= 5
-        assert imu.bno055.stats.retries >= imu.bno055.stats.overruns - 1
-        assert emu.overruns >= imu.bno055.stats.overruns
+        assert imu.stats.overruns >= 5
+        assert imu.stats.retries >= imu.stats.overruns - 1
+        assert emu.overruns >= imu.stats.overruns
         imu.check()
 
 
-def test_a_sensor_that_goes_silent_stops_the_run_naming_the_port():
-    with ImuEmulator("bno08x-rvc", payload) as emu, SerialImu("bno08x-rvc", emu.port) as imu:
+def test_a_sensor_that_goes_silent_stops_the_run_naming_the_port(Reader):
+    with ImuEmulator("bno08x-rvc", payload) as emu, Reader("bno08x-rvc", emu.port) as imu:
         imu.check()
         emu.go_silent()
         time.sleep(0.25)
@@ -131,9 +140,9 @@ def test_a_sensor_that_goes_silent_stops_the_run_naming_the_port():
             imu.check()
 
 
-def test_a_port_that_vanishes_is_named():
+def test_a_port_that_vanishes_is_named(Reader):
     emu = ImuEmulator("bno08x-rvc", payload).start()
-    with SerialImu("bno08x-rvc", emu.port) as imu:
+    with Reader("bno08x-rvc", emu.port) as imu:
         emu.vanish()
         deadline = time.monotonic() + 2.0
         while time.monotonic() < deadline:
@@ -156,15 +165,15 @@ def silent(sensor: str = "bno08x-rvc") -> ImuEmulator:
     return emu
 
 
-def test_no_bytes_at_all_says_check_the_wiring():
+def test_no_bytes_at_all_says_check_the_wiring(Reader):
     with (
         silent() as emu,
         pytest.raises(ImuError, match=r"no bytes at all: check the wiring.*PS0"),
     ):
-        SerialImu("bno08x-rvc", emu.port, first_frame=0.3).open()
+        Reader("bno08x-rvc", emu.port, first_frame=0.3).open()
 
 
-def test_bytes_but_no_frame_says_wrong_baud():
+def test_bytes_but_no_frame_says_wrong_baud(Reader):
     with silent() as emu:
         stop = threading.Event()
 
@@ -176,28 +185,34 @@ def test_bytes_but_no_frame_says_wrong_baud():
         thread.start()
         try:
             with pytest.raises(ImuError, match=r"\d+ bytes but no valid frame .*wrong baud rate"):
-                SerialImu("bno08x-rvc", emu.port, first_frame=0.3).open()
+                Reader("bno08x-rvc", emu.port, first_frame=0.3).open()
         finally:
             stop.set()
             thread.join()
 
 
-def test_a_bno055_reader_on_another_sensor_says_none_answers():
+def test_a_bno055_reader_on_another_sensor_says_none_answers(Reader):
     with (
         ImuEmulator("bno08x-rvc", payload) as emu,
-        pytest.raises(ImuError, match=r"bno055 on .*: no BNO055 answers: .* bytes came back"),
+        # Mostly nothing answers as a BNO055 would; now and then the stream holds the 3 bytes
+        # of a 1-byte read's reply (0xBB 0x01 x) by chance, and the chip id is x: both named.
+        pytest.raises(
+            ImuError,
+            match=r"bno055 on .*: (no BNO055 answers: .* bytes came back|not a BNO055: its chip "
+            r"id reads 0x[0-9a-f]{2}, expected 0xa0)",
+        ),
     ):
-        SerialImu("bno055", emu.port, first_frame=1.5).open()
+        Reader("bno055", emu.port, first_frame=1.5).open()
 
 
-def test_a_missing_port_is_one_clear_line():
+def test_a_missing_port_is_one_clear_line(Reader):
     with pytest.raises(ImuError, match="IMU bno055 on /dev/nonexistent-imu: cannot open"):
-        SerialImu("bno055", "/dev/nonexistent-imu").open()
+        Reader("bno055", "/dev/nonexistent-imu").open()
 
 
-def test_an_unknown_sensor_is_refused():
+def test_an_unknown_sensor_is_refused(Reader):
     with pytest.raises(ImuError, match="expected one of bno08x-rvc, bno055"):
-        SerialImu("mpu6050", "/dev/null")
+        Reader("mpu6050", "/dev/null")
 
 
 def test_the_emulators_history_interpolates_between_samples():

@@ -142,10 +142,10 @@ def full_loop(
         sensor = None
         if imu is not None:
             from controller.config import ImuConfig
-            from controller.imu import SerialImu
+            from controller.imu.process import ImuProcess
 
-            # A still IMU is older than 0.1 s only if its reader thread stalls: a fault here.
-            sensor = stack.enter_context(SerialImu(*imu))
+            # As a run reads it. A still IMU older than 0.1 s is a stalled reader: a fault here.
+            sensor = stack.enter_context(ImuProcess(*imu))
             imu_cfg = ImuConfig(sensor=imu[0], port=imu[1])
         return _full_loop(backend, cfg, tour, (sensor, imu_cfg) if sensor is not None else None)
 

@@ -53,9 +53,9 @@ def line(q: tuple[float, float, float, float], age_s: float) -> str:
 
 
 def handle(args: argparse.Namespace) -> int:
-    from controller.imu.reader import SerialImu
+    from controller.imu.process import ImuProcess
 
-    with SerialImu(args.sensor, args.port) as imu:
+    with ImuProcess(args.sensor, args.port) as imu:  # as a run reads it
         try:
             while True:
                 imu.check()

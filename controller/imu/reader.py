@@ -7,10 +7,14 @@ Usage::
         age = imu.clock() - reading.t     # [s] since its last byte arrived
         imu.check()                       # ImuError if silent for 100 ms, or the port is gone
 
-One thread per sensor; the control loop only takes the latest reading (a lock-free swap of one
-reference), so reading the IMU costs the loop nothing but that. The thread's stamp is
-``clock()`` right after the read that completed the frame: a frame waits in the USB adapter
-and the kernel before that, so ``t`` is late by their latency, never early.
+One thread per sensor, in the caller's process; the caller takes the latest reading (a swap of
+one reference). The thread's stamp is ``clock()`` right after the read that completed the
+frame: a frame waits in the USB adapter and the kernel before that, so ``t`` is late by their
+latency, never early. Each of the thread's wake-ups takes the interpreter (the GIL) from the
+caller, which a control loop on a fast bus feels: a run on hardware reads the IMU in a
+process of its own instead (:class:`controller.imu.process.ImuProcess`, this thread inside);
+this one is for a caller with a clock of its own (the simulation's lockstep,
+:mod:`sim.imu_sim`) or nothing faster to do.
 
 Sensors (``SENSORS``): ``bno08x-rvc`` streams by itself (:mod:`controller.imu.rvc`); ``bno055``
 is asked (:mod:`controller.imu.bno055`): CONFIG mode, then NDOF fusion, then its quaternion
@@ -60,7 +64,8 @@ class ImuReading:
 
 
 class ImuSensor(Protocol):
-    """What a run needs of an IMU: the latest reading, the time in its clock, a health check."""
+    """What a run needs of an IMU: the latest reading, the time in its clock, a health check,
+    and what went wrong along the way."""
 
     name: str
 
@@ -68,26 +73,74 @@ class ImuSensor(Protocol):
 
     def latest(self) -> ImuReading | None: ...
 
-    def wait_consumed(self, count: int, timeout: float) -> bool:
-        """Block until ``count`` bytes have been read and parsed (their frames taken), at most
-        ``timeout`` [s] of real time: True if they were. For lockstep with an emulator."""
-        deadline = time.monotonic() + timeout
-        with self._arrived:
-            while self._consumed < count and self._error is None:
-                left = deadline - time.monotonic()
-                if left <= 0 or self._stop.is_set():
-                    break
-                self._arrived.wait(left)
-            return self._consumed >= count
-
     def check(self) -> None: ...
 
+    def problems(self) -> str: ...
 
-class SerialImu:
+
+Stats = rvc.RvcStats | bno055.Bno055Stats
+
+
+class _Health:
+    """What both readers judge alike from their latest reading, fault and parser counts: the
+    health check, the problems worth a user's attention, and what a silence means."""
+
+    sensor: str
+    name: str
+    baudrate: int
+    silence: float
+    clock: Callable[[], float]
+    _latest: ImuReading | None
+    _error: str | None
+    _opened: float
+
+    @property
+    def stats(self) -> Stats:  # each reader has its own
+        raise NotImplementedError
+
+    def check(self) -> None:
+        """ImuError if the reader met a fault, or the last frame is older than ``silence``."""
+        if self._error is not None:
+            raise ImuError(f"IMU {self.name}: {self._error}")
+        reading = self._latest
+        since = self.clock() - (reading.t if reading is not None else self._opened)
+        if since > self.silence:
+            raise ImuError(f"IMU {self.name}: {self._silent_for(since)}")
+
+    def problems(self) -> str:
+        """What the parser counted that a user should hear of ('' when nothing)."""
+        return self.stats.problems()
+
+    def _silent_for(self, seconds: float) -> str:
+        if self._error is not None:
+            return self._error
+        seen = self.stats.bytes
+        if self._latest is None and seen == 0:
+            what = (
+                "no bytes at all: check the wiring (the sensor's TX to the adapter's RX), its "
+                "power (3.3 V), and for a BNO08x that PS0 is high and PS1 low (RVC mode)"
+                if self.sensor == "bno08x-rvc"
+                else "no bytes at all: check the wiring (TX to RX both ways), its power (3.3 V), "
+                "and that PS1 is high, PS0 low (UART mode)"
+            )
+        elif self._latest is None:
+            problems = self.problems() or "no valid frame"
+            what = (
+                f"{seen} bytes but no valid frame ({problems}): a wrong baud rate (it sends at "
+                f"{self.baudrate}), or another sensor or mode on the port"
+            )
+        else:
+            problems = self.problems()
+            what = "silent" + (f" (before that: {problems})" if problems else "")
+        return f"{what} for {seconds * 1000:.0f} ms"
+
+
+class SerialImu(_Health):
     """A ``SENSORS`` sensor on ``port`` (see the module docstring). ``clock`` stamps arrivals
     (default ``time.monotonic``); ``silence`` [s] is how long a quiet sensor is trusted;
     ``poll_period`` [s] paces a BNO055's reads (its fusion's 100 Hz; 0 for as fast as it
-    answers, as an emulator in lockstep with a simulation wants)."""
+    answers, as an emulator in lockstep with a simulation wants); ``on_reading`` is called in
+    the thread with each reading (the process reader forwards them so)."""
 
     def __init__(
         self,
@@ -99,6 +152,7 @@ class SerialImu:
         silence: float = SILENCE_S,
         first_frame: float = FIRST_FRAME_S,
         poll_period: float = BNO055_PERIOD_S,
+        on_reading: Callable[[ImuReading], None] | None = None,
     ) -> None:
         if sensor not in SENSORS:
             raise ImuError(f"IMU sensor {sensor!r}: expected one of {', '.join(SENSORS)}")
@@ -108,6 +162,7 @@ class SerialImu:
         self.clock = clock
         self.silence, self.first_frame = silence, first_frame
         self.poll_period = poll_period
+        self.on_reading = on_reading
         self.rvc = rvc.RvcParser() if sensor == "bno08x-rvc" else None
         self.bno055 = bno055.ResponseParser() if sensor == "bno055" else None
         self._latest: ImuReading | None = None
@@ -183,43 +238,17 @@ class SerialImu:
                 self._arrived.wait(left)
             return done()
 
-    def check(self) -> None:
-        """ImuError if the thread met a fault, or the last frame is older than ``silence``."""
-        if self._error is not None:
-            raise ImuError(f"IMU {self.name}: {self._error}")
-        reading = self._latest
-        since = self.clock() - (reading.t if reading is not None else self._opened)
-        if since > self.silence:
-            raise ImuError(f"IMU {self.name}: {self._silent_for(since)}")
+    @property
+    def fault(self) -> str | None:
+        """What the thread met that ended it (the port gone, no BNO055), or None."""
+        return self._error
 
-    def problems(self) -> str:
-        """What the parser counted that a user should hear of ('' when nothing)."""
+    @property
+    def stats(self) -> Stats:
+        """The parser's counts (bytes, frames or replies, what was skipped)."""
         parser = self.rvc if self.rvc is not None else self.bno055
-        return parser.stats.problems() if parser is not None else ""
-
-    def _silent_for(self, seconds: float) -> str:
-        if self._error is not None:
-            return self._error
-        parser = self.rvc if self.rvc is not None else self.bno055
-        seen = parser.stats.bytes if parser is not None else 0
-        if self._latest is None and seen == 0:
-            what = (
-                "no bytes at all: check the wiring (the sensor's TX to the adapter's RX), its "
-                "power (3.3 V), and for a BNO08x that PS0 is high and PS1 low (RVC mode)"
-                if self.sensor == "bno08x-rvc"
-                else "no bytes at all: check the wiring (TX to RX both ways), its power (3.3 V), "
-                "and that PS1 is high, PS0 low (UART mode)"
-            )
-        elif self._latest is None:
-            problems = self.problems() or "no valid frame"
-            what = (
-                f"{seen} bytes but no valid frame ({problems}): a wrong baud rate (it sends at "
-                f"{self.baudrate}), or another sensor or mode on the port"
-            )
-        else:
-            problems = self.problems()
-            what = "silent" + (f" (before that: {problems})" if problems else "")
-        return f"{what} for {seconds * 1000:.0f} ms"
+        assert parser is not None
+        return parser.stats
 
     # --- the thread ----------------------------------------------------------------------------
 
@@ -229,6 +258,8 @@ class SerialImu:
             self._latest = reading
             self._frames += 1
             self._arrived.notify_all()
+        if self.on_reading is not None:
+            self.on_reading(reading)
 
     def _fail(self, what: str) -> None:
         with self._arrived:

@@ -1,0 +1,363 @@
+"""An IMU read in a process of its own: what a run on hardware uses.
+
+Usage (as :class:`controller.imu.SerialImu`, which it runs inside)::
+
+    with ImuProcess("bno08x-rvc", "/dev/ttyUSB1") as imu:   # starts it, waits for a frame
+        reading = imu.latest()            # ImuReading(q, t, index), t on CLOCK_MONOTONIC
+        imu.check()                       # ImuError if silent for 100 ms, the port or it gone
+
+Why a process: a reader thread shares the interpreter with the control loop, and each of its
+wake-ups (every frame of a BNO08x at 100 Hz; a BNO055's poll, its reply, its pacing) has to
+take the GIL from the loop and give it back, which on a 4 Mbps bus, where a tick is ~0.5 ms,
+cost the loop 11-14 % of its rate with a BNO08x and up to 28 % with a BNO055
+(``gimbal bench bus``). Here the thread runs in a child, ``python -m controller.imu.process``,
+and the loop's side is one non-blocking ``read()`` of a pipe per call: no lock, no shared
+interpreter, and on a machine with a core to spare for the child, nothing else.
+
+The wire between them: the child stamps each frame on arrival with ``time.monotonic``
+(CLOCK_MONOTONIC, one clock for every process of the machine, so its stamps are in the
+parent's clock) and writes it to its stdout as one record: a 2-byte length, a kind, the
+payload; each record is one ``write()`` of at most ``PIPE_BUF`` bytes, which a pipe delivers
+whole. Kinds: ``O`` the port is open; ``R`` a reading (t, q, index) with the parser's counts;
+``S`` the counts alone (they change without a frame: garbage, a wrong baud rate); ``F`` the
+reader's fault (the port gone, no BNO055), ``E`` a whole error message (the port would not
+open). A full pipe (a parent that stopped reading) drops readings, counted, rather than stall
+the child's stamps.
+
+Its end: the child stops when its stdin closes, which ``close()`` does and the parent's death
+does too: no orphan keeps the port. It runs in a process group of its own, so a Ctrl-C at the
+terminal reaches the parent alone: the run stops deliberately, then closes the IMU.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import os
+import select
+import signal
+import struct
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from types import TracebackType
+from typing import Self
+
+from controller.errors import ImuError
+from controller.imu import bno055, rvc
+from controller.imu.reader import (
+    BNO055_PERIOD_S,
+    FIRST_FRAME_S,
+    SENSORS,
+    SILENCE_S,
+    ImuReading,
+    SerialImu,
+    Stats,
+    _Health,
+)
+
+__all__ = ["STARTUP_S", "ImuProcess", "main"]
+
+#: How long the child may take to start and open its port [s] (an interpreter's start and
+#: imports: ~0.2 s on a quiet laptop, seconds on a loaded one).
+STARTUP_S = 15.0
+#: How long ``close()`` waits for the child to stop before it is killed [s].
+STOP_S = 2.0
+#: How often the child looks at its stdin, its reader's fault and its counts [s].
+WATCH_S = 0.02
+
+_HEADER = struct.Struct("<HB")  # payload length, kind
+_READING = struct.Struct("<5dq")  # t, w, x, y, z, index
+_COUNTS = 8  # the parser's counts, padded: RvcStats has 5, Bno055Stats 6
+_STATS = struct.Struct(f"<{_COUNTS}q")
+
+
+def _record(kind: bytes, payload: bytes) -> bytes:
+    return _HEADER.pack(len(payload), kind[0]) + payload
+
+
+def _counts(stats: Stats) -> bytes:
+    values = [getattr(stats, f.name) for f in dataclasses.fields(stats)]
+    return _STATS.pack(*values, *([0] * (_COUNTS - len(values))))
+
+
+class ImuProcess(_Health):
+    """A ``SENSORS`` sensor on ``port``, read by :class:`SerialImu` in a child process (see the
+    module docstring); the same arguments, on ``time.monotonic``."""
+
+    def __init__(
+        self,
+        sensor: str,
+        port: str,
+        *,
+        baudrate: int | None = None,
+        silence: float = SILENCE_S,
+        first_frame: float = FIRST_FRAME_S,
+        poll_period: float = BNO055_PERIOD_S,
+    ) -> None:
+        if sensor not in SENSORS:
+            raise ImuError(f"IMU sensor {sensor!r}: expected one of {', '.join(SENSORS)}")
+        self.sensor, self.port = sensor, port
+        self.name = f"{sensor} on {port}"
+        self.baudrate = baudrate or (rvc.BAUDRATE if sensor == "bno08x-rvc" else bno055.BAUDRATE)
+        self.clock = time.monotonic
+        self.silence, self.first_frame = silence, first_frame
+        self.poll_period = poll_period
+        self._stats: Stats = rvc.RvcStats() if sensor == "bno08x-rvc" else bno055.Bno055Stats()
+        self._latest: ImuReading | None = None
+        self._frames = 0
+        self._error: str | None = None
+        self._opened = 0.0
+        self._open_error: str | None = None
+        self._is_open = False
+        self._proc: subprocess.Popen[bytes] | None = None
+        self._fd = -1
+        self._buffer = b""
+        self._closing = False
+        self._poller: select.poll | None = None
+
+    # --- the parent's side ---------------------------------------------------------------------
+
+    def __enter__(self) -> Self:
+        self.open()
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+    def open(self) -> None:
+        """Start the child, wait for its port to open and for the first frame (ImuError if
+        either fails; ``first_frame`` 0: do not wait for a frame)."""
+        command = [
+            sys.executable,
+            "-m",
+            "controller.imu.process",
+            self.sensor,
+            self.port,
+            str(self.baudrate),
+            repr(self.poll_period),
+        ]
+        self._proc = subprocess.Popen(
+            command,
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            process_group=0,  # the terminal's Ctrl-C is the parent's to handle
+        )
+        assert self._proc.stdout is not None
+        self._fd = self._proc.stdout.fileno()
+        os.set_blocking(self._fd, False)
+        # poll(0) says "nothing" in ~1 us; a read that fails with EAGAIN takes ~3 (its exception).
+        self._poller = select.poll()
+        self._poller.register(self._fd, select.POLLIN)
+        try:
+            if not self._wait(lambda: self._is_open or self._gone(), STARTUP_S):
+                raise ImuError(
+                    f"IMU {self.name}: its reader process did not start in {STARTUP_S:g} s"
+                )
+            if self._open_error is not None:
+                raise ImuError(self._open_error)
+            if self._error is not None:
+                raise ImuError(f"IMU {self.name}: {self._error}")
+            if self.first_frame > 0 and not self.wait_for(1, self.first_frame):
+                raise ImuError(f"IMU {self.name}: {self._silent_for(self.first_frame)}")
+        except BaseException:
+            self.close()
+            raise
+
+    def close(self) -> None:
+        """Stop the child (its stdin closed: it closes the port and ends), killed if it will not."""
+        proc, self._proc = self._proc, None
+        if proc is None:
+            return
+        self._closing = True
+        assert proc.stdin is not None and proc.stdout is not None
+        with contextlib.suppress(OSError):  # it is gone already
+            proc.stdin.close()
+        try:
+            proc.wait(timeout=STOP_S)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+        proc.stdout.close()
+
+    @property
+    def pid(self) -> int | None:
+        """The child's process id (None when not running)."""
+        return self._proc.pid if self._proc is not None else None
+
+    @property
+    def frames(self) -> int:
+        """Readings taken since the port opened."""
+        self._drain()
+        return self._frames
+
+    @property
+    def stats(self) -> Stats:
+        """The child's parser's counts, as of its last record."""
+        return self._stats
+
+    def latest(self) -> ImuReading | None:
+        self._drain()
+        return self._latest
+
+    def check(self) -> None:
+        """As :meth:`SerialImu.check`; the pipe is read only when the reading in hand would fail
+        (a loop that just took ``latest()`` pays for one look at it a tick, not two)."""
+        try:
+            super().check()
+        except ImuError:
+            self._drain()
+            super().check()
+
+    def wait_for(self, count: int, timeout: float) -> bool:
+        """Block until ``count`` readings have arrived since opening, at most ``timeout`` [s]."""
+        return self._wait(lambda: self._frames >= count, timeout)
+
+    def _wait(self, done: Callable[[], bool], timeout: float) -> bool:
+        deadline = time.monotonic() + timeout
+        self._drain()
+        while not done() and self._error is None and self._fd >= 0:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                break
+            select.select([self._fd], [], [], left)
+            self._drain()
+        return done()
+
+    def _gone(self) -> bool:
+        return self._error is not None or self._open_error is not None
+
+    def _drain(self) -> None:
+        """Take every record that has arrived: one non-blocking read when nothing has."""
+        poller = self._poller
+        if self._fd < 0 or self._proc is None or poller is None or not poller.poll(0):
+            return
+        while True:
+            try:
+                data = os.read(self._fd, 65536)
+            except BlockingIOError:
+                break
+            if not data:  # the child ended
+                self._ended()
+                break
+            self._buffer += data
+            if len(data) < 65536:
+                break
+        buffer = self._buffer
+        at = 0
+        while len(buffer) - at >= _HEADER.size:
+            length, kind = _HEADER.unpack_from(buffer, at)
+            end = at + _HEADER.size + length
+            if end > len(buffer):
+                break
+            self._take(kind, buffer[at + _HEADER.size : end])
+            at = end
+        self._buffer = buffer[at:]
+
+    def _take(self, kind: int, payload: bytes) -> None:
+        if kind == ord("R"):
+            t, w, x, y, z, index = _READING.unpack_from(payload)
+            self._latest = ImuReading((w, x, y, z), t, index)
+            self._frames += 1
+            self._set_stats(payload[_READING.size :])
+        elif kind == ord("S"):
+            self._set_stats(payload)
+        elif kind == ord("O"):
+            self._is_open, self._opened = True, self.clock()
+        elif kind == ord("F"):
+            self._error = self._error or payload.decode("utf-8", "replace")
+        elif kind == ord("E"):
+            self._open_error = payload.decode("utf-8", "replace")
+
+    def _set_stats(self, payload: bytes) -> None:
+        values = _STATS.unpack_from(payload)
+        self._stats = type(self._stats)(*values[: len(dataclasses.fields(self._stats))])
+
+    def _ended(self) -> None:
+        proc = self._proc
+        assert proc is not None
+        self._fd = -1
+        if self._closing or self._gone():
+            return
+        code = proc.wait()
+        self._error = f"its reader process ended (exit status {code}): killed, or out of memory?"
+
+
+# --- the child -----------------------------------------------------------------------------------
+
+
+class _Sender:
+    """Records to the parent on a non-blocking stdout; a full pipe drops a reading (counted)."""
+
+    def __init__(self, fd: int) -> None:
+        self.fd, self.dropped = fd, 0
+        os.set_blocking(fd, False)
+
+    def send(self, kind: bytes, payload: bytes = b"", *, must: bool = False) -> None:
+        """One record; ``must``: news the parent needs (open, a fault), so wait up to
+        ``STOP_S`` for room in the pipe. BrokenPipeError if the parent is gone."""
+        record = _record(kind, payload)
+        deadline = time.monotonic() + STOP_S
+        while True:
+            try:
+                os.write(self.fd, record)  # at most PIPE_BUF: whole, or not at all
+                return
+            except BlockingIOError:
+                left = deadline - time.monotonic()
+                if not must or left <= 0:
+                    self.dropped += 1
+                    return
+                select.select([], [self.fd], [], left)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m controller.imu.process SENSOR PORT BAUDRATE POLL_PERIOD``: the child."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides when this ends
+    sensor, port, baud, poll = argv if argv is not None else sys.argv[1:]
+    out = _Sender(sys.stdout.fileno())
+    stdin = sys.stdin.fileno()
+    imu: SerialImu | None = None
+    sent = b""  # the counts the parent has, from either thread's last record
+
+    def forward(reading: ImuReading) -> None:  # in the reader's thread, on each frame
+        nonlocal sent
+        assert imu is not None
+        sent = _counts(imu.stats)
+        out.send(b"R", _READING.pack(reading.t, *reading.q, reading.index) + sent)
+
+    imu = SerialImu(
+        sensor, port, baudrate=int(baud), first_frame=0, poll_period=float(poll), on_reading=forward
+    )
+    try:
+        try:
+            imu.open()
+        except ImuError as error:
+            out.send(b"E", str(error).encode(), must=True)
+            return 1
+        try:
+            out.send(b"O", must=True)
+            while True:
+                readable, _, _ = select.select([stdin], [], [], WATCH_S)
+                if readable and not os.read(stdin, 4096):
+                    return 0  # stdin closed: the parent is done, or gone
+                if imu.fault is not None:
+                    out.send(b"F", imu.fault.encode(), must=True)
+                    return 1
+                counts = _counts(imu.stats)
+                if counts != sent:  # bytes without a frame: the parent's diagnosis needs them
+                    sent = counts
+                    out.send(b"S", counts)
+        finally:
+            imu.close()
+    except BrokenPipeError:
+        return 0  # the parent is gone: nobody to tell
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,116 @@
+"""What the IMU's reader process adds to the reader thread (both are run through the same
+protocol tests in tests/test_imu_serial.py): its lifetime is the parent's, a Ctrl-C at the
+terminal is the parent's to handle, and its own death is a clear fault, not a frozen reading.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from controller.errors import ImuError
+from controller.imu.process import ImuProcess
+from sim.imu_emulator import ImuEmulator
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def still(t: float) -> tuple[float, ...]:
+    return (1.0, 0.0, 0.0, 0.0)
+
+
+def alive(pid: int) -> bool:
+    """Whether ``pid`` runs (a zombie, ended but not yet reaped, counts as ended)."""
+    try:
+        with open(f"/proc/{pid}/stat") as stat:
+            return stat.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
+
+
+def wait_until(done, timeout: float) -> bool:
+    deadline = time.monotonic() + timeout
+    while not done():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.01)
+    return True
+
+
+def test_the_child_runs_in_its_own_process_group_and_ignores_a_ctrl_c():
+    """The terminal sends Ctrl-C to its foreground group; the run must stop the gimbal with the
+    IMU still read, so the child is elsewhere, and ignores a SIGINT sent to it anyway."""
+    with ImuEmulator("bno08x-rvc", still) as emu, ImuProcess("bno08x-rvc", emu.port) as imu:
+        assert imu.pid is not None and imu.pid != os.getpid()
+        assert os.getpgid(imu.pid) == imu.pid != os.getpgid(0)
+        os.kill(imu.pid, signal.SIGINT)
+        frames = imu.frames
+        assert imu.wait_for(frames + 20, 2.0)  # still reading
+        imu.check()
+
+
+def test_close_ends_the_child_and_frees_the_port():
+    with ImuEmulator("bno08x-rvc", still) as emu:
+        imu = ImuProcess("bno08x-rvc", emu.port)
+        imu.open()
+        pid = imu.pid
+        assert pid is not None and alive(pid)
+        imu.close()
+        assert not alive(pid)
+        with ImuProcess("bno08x-rvc", emu.port) as again:  # the port opens again
+            assert again.wait_for(again.frames + 5, 2.0)
+
+
+def test_a_killed_reader_process_is_a_fault_naming_it():
+    with ImuEmulator("bno08x-rvc", still) as emu, ImuProcess("bno08x-rvc", emu.port) as imu:
+        imu.check()
+        os.kill(imu.pid, signal.SIGKILL)
+        with pytest.raises(ImuError, match=r"bno08x-rvc on .*: its reader process ended"):
+            assert wait_until(lambda: imu.check() and False, 2.0)  # check() raises first
+
+
+PARENT = """
+import sys, time
+from controller.imu.process import ImuProcess
+imu = ImuProcess("bno08x-rvc", sys.argv[1]).__enter__()
+print(imu.pid, flush=True)
+time.sleep(60)
+"""
+
+
+def test_the_child_ends_when_its_parent_dies_without_closing_it():
+    """A parent killed outright (SIGKILL, no cleanup at all) leaves no child holding the port:
+    the child's stdin closes with the parent, and it stops."""
+    with ImuEmulator("bno08x-rvc", still) as emu:
+        parent = subprocess.Popen(
+            [sys.executable, "-c", PARENT, emu.port], stdout=subprocess.PIPE, text=True, cwd=ROOT
+        )
+        try:
+            assert parent.stdout is not None
+            child = int(parent.stdout.readline())
+            assert alive(child)
+        finally:
+            parent.kill()
+            parent.wait()
+        assert wait_until(lambda: not alive(child), 5.0), "the reader outlived its parent"
+        with ImuProcess("bno08x-rvc", emu.port) as again:
+            assert again.wait_for(again.frames + 5, 2.0)
+
+
+def test_its_readings_are_stamped_on_the_parents_clock():
+    """CLOCK_MONOTONIC is one clock for every process: a reading's stamp is never after the
+    moment the parent takes it, and readings keep coming as the parent's clock runs on."""
+    with ImuEmulator("bno08x-rvc", still) as emu, ImuProcess("bno08x-rvc", emu.port) as imu:
+        assert imu.clock is time.monotonic
+        before = time.monotonic()
+        frames = imu.frames
+        assert imu.wait_for(frames + 10, 2.0)
+        reading = imu.latest()
+        assert reading is not None
+        assert before <= reading.t <= time.monotonic()
