@@ -184,6 +184,10 @@ def run_tour(
                 run_log.meta["link"] = link
             if sensor is not None:
                 run_log.meta["imu_seen"] = sensor.problems() or "no bad frames"
+                if sensor.calibration is not None:  # a BNO055's own, as it ended
+                    from controller.imu.bno055 import calibration_status
+
+                    run_log.meta["imu_calibration"] = calibration_status(sensor.calibration)
     plot_path = None
     if plot is not None:
         from controller.plots import plot_run

@@ -66,6 +66,7 @@ class ImuEffects:
     drop: float = 0.0  # probability per frame
     corrupt: float = 0.0  # probability per frame
     overrun: float = 0.0  # BNO055: probability per read
+    calibration: int = 0xFF  # BNO055: CALIB_STAT in fusion (sys, gyro, accel, mag: 2 bits each)
     seed: int = 0
 
 
@@ -323,7 +324,7 @@ class ImuEmulator:
         regs = bytearray(0x80)
         regs[0x00] = 0xA0  # CHIP_ID
         regs[0x3D] = self._mode
-        regs[0x35] = 0xFF if self._mode == 0x0C else 0x00  # CALIB_STAT: all calibrated
+        regs[0x35] = e.calibration if self._mode == 0x0C else 0x00  # CALIB_STAT
         if self._mode == 0x0C:
             q = self.measured(self.clock())
             if q[0] < 0:  # the sensor's own sign: w ≥ 0 (either is the same rotation)

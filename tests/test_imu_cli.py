@@ -22,6 +22,7 @@ ROOT = Path(__file__).resolve().parent.parent
 LINE = re.compile(
     r"q = \[(-?\d\.\d{4}), (-?\d\.\d{4}), (-?\d\.\d{4}), (-?\d\.\d{4})\]  "
     r"ZYX yaw +(-?\d+\.\d\d)°  pitch +(-?\d+\.\d\d)°  roll +(-?\d+\.\d\d)°  \(age \d+ ms\)"
+    r"(?:  calib sys (\d) gyro (\d) accel (\d) mag (\d))?"
 )
 ANGLES = [30.0, 10.0, -20.0]  # yaw, pitch, roll [°]
 STILL = tuple(from_scipy(Rotation.from_euler("ZYX", ANGLES, degrees=True).as_quat()))
@@ -36,7 +37,9 @@ def _kill(proc: subprocess.Popen) -> None:
 
 @pytest.mark.parametrize("sensor", ["bno08x-rvc", "bno055"])
 def test_once_prints_one_line_of_the_sensors_orientation(sensor, capsys):
-    with ImuEmulator(sensor, lambda t: STILL) as emu:
+    # A BNO055 part-way through its own calibration: sys 3, gyro 3, accel 1, mag 0.
+    effects = ImuEffects(calibration=0b11_11_01_00)
+    with ImuEmulator(sensor, lambda t: STILL, effects) as emu:
         assert main(["imu", "--port", emu.port, "--sensor", sensor, "--once"]) == 0
     out = capsys.readouterr().out.splitlines()
     assert len(out) == 1
@@ -44,7 +47,10 @@ def test_once_prints_one_line_of_the_sensors_orientation(sensor, capsys):
     assert m, out[0]
     q = np.array([float(v) for v in m.groups()[:4]])
     assert np.abs(np.abs(q @ np.array(STILL)) - 1) < 1e-3 and abs(q[0] - STILL[0]) < 2e-4
-    assert np.allclose([float(v) for v in m.groups()[4:]], ANGLES, atol=0.02)
+    assert np.allclose([float(v) for v in m.groups()[4:7]], ANGLES, atol=0.02)
+    # Its calibration status as the sensor reports it (a BNO08x in RVC mode has none to say).
+    calib = m.groups()[7:]
+    assert calib == (("3", "3", "1", "0") if sensor == "bno055" else (None,) * 4)
 
 
 def test_a_silent_port_is_one_line_naming_it(capsys):
@@ -121,7 +127,7 @@ def test_emulate_physics_imu_serves_the_payload_through_its_mounting(tmp_path):
     m = LINE.fullmatch(done.stdout.strip())
     assert m, (done.stdout, done.stderr)
     # The gimbal at rest at zero: q_z(−30°) · 1 · q_z(90°), a 60° heading.
-    assert np.allclose([float(v) for v in m.groups()[4:]], [60.0, 0.0, 0.0], atol=0.5)
+    assert np.allclose([float(v) for v in m.groups()[4:7]], [60.0, 0.0, 0.0], atol=0.5)
 
 
 def test_emulate_imu_needs_physics(capsys):

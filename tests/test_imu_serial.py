@@ -60,6 +60,8 @@ def test_readings_are_the_payload_seen_through_mount_and_heading(sensor, Reader)
         assert math.degrees(err) < 0.05 + 10.0 * 0.01  # quantisation + 10 ms at 10°/s
         assert imu.problems() == ""
         assert emu.sent >= 30
+        # A BNO055's own calibration status came with it (the emulator's: all calibrated).
+        assert imu.calibration == (0xFF if sensor == "bno055" else None)
 
 
 def test_rvc_frames_come_at_100_hz_with_consecutive_indexes(Reader):

@@ -9,6 +9,7 @@ most that noise (the triangle inequality of the geodesic distance).
 from __future__ import annotations
 
 import csv
+import json
 import math
 from pathlib import Path
 
@@ -51,6 +52,11 @@ def _check_against_the_payload(log: dict) -> None:
 @pytest.mark.parametrize("sensor", ["bno08x-rvc", "bno055"])
 def test_the_imu_sees_the_payload_through_its_noise(tmp_path, sensor):
     _check_against_the_payload(_run(tmp_path, sensor))
+    meta = json.loads((tmp_path / "run.csv.json").read_text())
+    assert meta["imu_seen"] == "no bad frames"
+    # A BNO055 says how far its own calibration has come (the emulator's: all of it).
+    expected = {"sys": 3, "gyro": 3, "accel": 3, "mag": 3} if sensor == "bno055" else None
+    assert meta.get("imu_calibration") == expected
 
 
 def test_a_calibrated_mounting_and_heading_are_taken_out(tmp_path):
@@ -95,7 +101,6 @@ def test_the_plot_shows_the_imus_error_beside_the_others(tmp_path):
 
 
 def test_an_imu_that_falls_silent_mid_run_stops_it_and_the_log_says_so(tmp_path):
-    import json
 
     from controller.config import ImuConfig, load_config
     from controller.errors import ImuError

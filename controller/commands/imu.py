@@ -7,8 +7,10 @@ Usage::
 
 Each line: ``q = [w, x, y, z]`` (four decimals, scalar first, in the sensor's own reference
 frame: gravity-aligned, its heading where it started (BNO08x) or magnetic north (BNO055)), the
-same as intrinsic ZYX angles (yaw, pitch, roll) in degrees, and the frame's age. Until Ctrl-C,
-or one line with ``--once``. A sensor that is silent, sends garbage or vanishes is one line on
+same as intrinsic ZYX angles (yaw, pitch, roll) in degrees, the frame's age, and for a BNO055
+its own calibration (sys, gyro, accel, mag: 0-3 each, 3 calibrated; its heading is magnetic
+north once mag is 3: turn it slowly in a figure of eight until then). Until Ctrl-C, or one
+line with ``--once``. A sensor that is silent, sends garbage or vanishes is one line on
 stderr naming the port and what was seen.
 """
 
@@ -41,15 +43,21 @@ def register(sub: argparse._SubParsersAction) -> None:
     imu.set_defaults(handler=handle)
 
 
-def line(q: tuple[float, float, float, float], age_s: float) -> str:
-    """``q = [w, x, y, z]  yaw … pitch … roll …°  (age … ms)``."""
+def line(q: tuple[float, float, float, float], age_s: float, calibration: int | None = None) -> str:
+    """``q = [w, x, y, z]  yaw … pitch … roll …°  (age … ms)``, and a BNO055's calibration
+    status (``calib sys 3 gyro 3 accel 3 mag 3``: 0-3 each, 3 calibrated) when it has one."""
     from controller import scalar
+    from controller.imu.bno055 import calibration_status
 
     yaw, pitch, roll = (math.degrees(a) for a in scalar.to_euler_zyx(q))
-    return (
+    text = (
         f"q = [{q[0]:.4f}, {q[1]:.4f}, {q[2]:.4f}, {q[3]:.4f}]  "
         f"ZYX yaw {yaw:8.2f}°  pitch {pitch:7.2f}°  roll {roll:8.2f}°  (age {age_s * 1000:.0f} ms)"
     )
+    if calibration is not None:
+        parts = calibration_status(calibration).items()
+        text += "  calib " + " ".join(f"{part} {level}" for part, level in parts)
+    return text
 
 
 def handle(args: argparse.Namespace) -> int:
@@ -61,7 +69,7 @@ def handle(args: argparse.Namespace) -> int:
                 imu.check()
                 reading = imu.latest()
                 assert reading is not None  # opening waited for the first frame
-                print(line(reading.q, imu.clock() - reading.t), flush=True)
+                print(line(reading.q, imu.clock() - reading.t, imu.calibration), flush=True)
                 if args.once:
                     return 0
                 time.sleep(1.0 / LINES_PER_S)

@@ -19,7 +19,8 @@ The wire between them: the child stamps each frame on arrival with ``time.monoto
 parent's clock) and writes it to its stdout as one record: a 2-byte length, a kind, the
 payload; each record is one ``write()`` of at most ``PIPE_BUF`` bytes, which a pipe delivers
 whole. Kinds: ``O`` the port is open; ``R`` a reading (t, q, index) with the parser's counts;
-``S`` the counts alone (they change without a frame: garbage, a wrong baud rate); ``F`` the
+``S`` the counts alone (they change without a frame: garbage, a wrong baud rate); ``C`` a
+BNO055's calibration status byte, when it changes; ``F`` the
 reader's fault (the port gone, no BNO055), ``E`` a whole error message (the port would not
 open). A full pipe (a parent that stopped reading) drops readings, counted, rather than stall
 the child's stamps.
@@ -105,6 +106,7 @@ class ImuProcess(_Health):
         self.silence, self.first_frame = silence, first_frame
         self.poll_period = poll_period
         self._stats: Stats = rvc.RvcStats() if sensor == "bno08x-rvc" else bno055.Bno055Stats()
+        self.calibration: int | None = None
         self._latest: ImuReading | None = None
         self._frames = 0
         self._error: str | None = None
@@ -268,6 +270,8 @@ class ImuProcess(_Health):
             self._set_stats(payload[_READING.size :])
         elif kind == ord("S"):
             self._set_stats(payload)
+        elif kind == ord("C"):
+            self.calibration = payload[0] if payload else None
         elif kind == ord("O"):
             self._is_open, self._opened = True, self.clock()
         elif kind == ord("F"):
@@ -324,10 +328,14 @@ def main(argv: list[str] | None = None) -> int:
     stdin = sys.stdin.fileno()
     imu: SerialImu | None = None
     sent = b""  # the counts the parent has, from either thread's last record
+    calibration: int | None = None  # the BNO055's status the parent has
 
     def forward(reading: ImuReading) -> None:  # in the reader's thread, on each frame
-        nonlocal sent
+        nonlocal sent, calibration
         assert imu is not None
+        if imu.calibration != calibration:  # before the reading it was read with
+            calibration = imu.calibration
+            out.send(b"C", bytes((calibration,)) if calibration is not None else b"")
         sent = _counts(imu.stats)
         out.send(b"R", _READING.pack(reading.t, *reading.q, reading.index) + sent)
 
@@ -349,6 +357,9 @@ def main(argv: list[str] | None = None) -> int:
                 if imu.fault is not None:
                     out.send(b"F", imu.fault.encode(), must=True)
                     return 1
+                if imu.calibration is not None and imu.calibration != calibration:
+                    calibration = imu.calibration
+                    out.send(b"C", bytes((calibration,)))
                 counts = _counts(imu.stats)
                 if counts != sent:  # bytes without a frame: the parent's diagnosis needs them
                     sent = counts

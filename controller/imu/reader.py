@@ -51,6 +51,8 @@ BNO055_PERIOD_S = 0.01
 #: How long a BNO055 request waits for its reply [s], and how often it is sent in all.
 BNO055_REPLY_S = 0.05
 BNO055_ATTEMPTS = 5
+#: A BNO055's calibration status is read every this many quaternion polls (twice a second).
+BNO055_CALIB_EVERY = 50
 
 
 @dataclass(frozen=True, slots=True)
@@ -77,6 +79,9 @@ class ImuSensor(Protocol):
 
     def problems(self) -> str: ...
 
+    #: A BNO055's CALIB_STAT byte (None: none read, or a sensor without one).
+    calibration: int | None
+
 
 Stats = rvc.RvcStats | bno055.Bno055Stats
 
@@ -93,6 +98,9 @@ class _Health:
     _latest: ImuReading | None
     _error: str | None
     _opened: float
+    #: A BNO055's CALIB_STAT byte as last read (None: not yet, or a BNO08x, which has none);
+    #: ``bno055.calibration_status`` spells it out.
+    calibration: int | None
 
     @property
     def stats(self) -> Stats:  # each reader has its own
@@ -163,6 +171,7 @@ class SerialImu(_Health):
         self.silence, self.first_frame = silence, first_frame
         self.poll_period = poll_period
         self.on_reading = on_reading
+        self.calibration: int | None = None
         self.rvc = rvc.RvcParser() if sensor == "bno08x-rvc" else None
         self.bno055 = bno055.ResponseParser() if sensor == "bno055" else None
         self._latest: ImuReading | None = None
@@ -312,7 +321,12 @@ class SerialImu(_Health):
         index = 0
         next_poll = time.monotonic()
         request = bno055.read_request(bno055.QUATERNION, 8)
+        calib_request = bno055.read_request(bno055.CALIB_STAT, 1)
         while not self._stop.is_set():
+            if index % BNO055_CALIB_EVERY == 0:  # how far its own calibration has come
+                status = self._transact(port, calib_request, 1)
+                if status is not None:
+                    self.calibration = status[0]
             data = self._transact(port, request, 8)
             if data is not None:
                 try:
