@@ -13,10 +13,10 @@ At 1 Mbps and 4 Mbps, three figures side by side:
    short that it never sleeps (its late ticks are the point here, not a fault), timed over its
    ticks as the bare loop is over its cycles (connecting and torque-on are not part of a cycle).
 
-Then the full loop twice more, reading an IMU too (``--imu``): a BNO08x streaming its frames,
-and a BNO055 polled at 100 Hz, each emulated in a process of its own (an IMU is hardware of its
-own) while the reader thread runs in this one: what reading it costs the loop, as a share of
-the bare loop (the goal: at least 90 %).
+Then the full loop twice more, reading an IMU too: a BNO08x streaming its frames, and a BNO055
+polled at 100 Hz, each emulated in a process of its own (an IMU is hardware of its own) and read
+as a run reads it, by :class:`controller.imu.process.ImuProcess` (its reader in a process of its
+own too): what reading it costs the loop, as a share of the bare loop (the goal: at least 90 %).
 
 The emulator runs in a process of its own (as servos are hardware of their own: the host's
 loop gets its core to itself) with ``--wire-timing``: an instruction reaches the servos only
@@ -115,7 +115,7 @@ def full_loop(
 ) -> tuple[float, int]:
     """Ticks per second of the whole control loop on a yaw of ``yaw_deg``; (rate, ticks).
     ``turns``: the emulated gimbal's own saved turn counts (each emulator is a new gimbal);
-    ``imu``: (sensor, port) of an IMU the loop reads too, its reader thread in this process."""
+    ``imu``: (sensor, port) of an IMU the loop reads too, as a run does (a reader process)."""
     cfg = load_config()
     period = 1.0 / 4000  # never sleeps: the bus sets the pace
     backend = DynamixelBackend(
@@ -304,7 +304,7 @@ def main(quick: bool = False, out: TextIO | None = None) -> dict[str, Any]:
     print(
         "  (limit: wire time only; bare SDK and full loop as % of it; host/cycle: the full "
         "loop's extra time per cycle over the bare loop; + BNO08x, + BNO055: the full loop "
-        "reading an IMU too (its reader thread in this process, the emulated sensor in its "
+        "reading an IMU too (its reader in a process of its own, the emulated sensor in its "
         "own), as % of the bare loop)",
         file=out,
     )
