@@ -6,11 +6,15 @@ One parametric geometry (build123d, OpenCascade) gives
 - ``models/parts/step/<part>.step``   each part in the assembly frame, for editing;
 - ``models/parts/print/<piece>.stl`` and ``.3mf``   each print piece on its bed face, for printing;
 - ``models/parts/mesh/<part>.stl``   the parts as MuJoCo visual meshes (assembly frame, mm);
-- ``models/parts/gimbal_printed.xml``   the gimbal as an MJCF from those meshes, masses from the
-  printed volumes, convex collision pieces for the clearance sweep of ``tests/test_parts.py``;
+- ``models/gimbal.xml``   the simulator's model (``sim.model.GIMBAL_XML``), made of those meshes:
+  masses from the printed volumes, the servo cases where the sleeves hold them;
+- ``models/parts/collision.json``   convex collision pieces covering the parts, which only the
+  clearance sweep of ``tests/test_parts.py`` adds to the model (hundreds of geoms would slow
+  every physics step of every run);
 - ``models/parts/manifest.json``   the parameters, their hash, every output's sha256, the figures;
-- ``models/pictures/parts-exploded.png``, ``parts-assembled.png``   an exploded and an assembled
-  view rendered from the parts (``--no-render`` skips them).
+- ``models/pictures/parts-exploded.png``, ``parts-assembled.png``, ``gimbal.png``   an exploded
+  and an assembled view of the parts and the README's picture of the model, rendered from the MJCF
+  (``--no-render`` skips them).
 
 Design: servo 1 stands in the stand's column, shaft up, and turns the outer ring (a vertical band)
 from below; servo 2 hangs inside the outer ring at +y and turns the middle ring (a horizontal band)
@@ -23,7 +27,7 @@ cut at radial planes and joined with dowels.
 
 Frames: the assembly frame is the one of ``models/gimbal.xml`` with its origin at the gimbal
 centre (0.30 m above the floor): joint 1 about z, joint 2 about y, joint 3 about x in the zero pose.
-Lengths are in mm here; the MJCF scales the meshes to metres.
+Lengths are in mm here; the MJCF scales the meshes to metres, and ``collision.json`` is in metres.
 
 Sources of the bought parts' dimensions (each value below names its source):
 
@@ -55,6 +59,17 @@ MODELS_DIR = Path(__file__).resolve().parent
 PARTS_DIR = MODELS_DIR / "parts"
 PICTURE = MODELS_DIR / "pictures" / "parts-exploded.png"
 PICTURE_ASSEMBLED = MODELS_DIR / "pictures" / "parts-assembled.png"
+#: The README's picture of the simulated gimbal (640 x 480, the ``oblique`` camera).
+PICTURE_MODEL = MODELS_DIR / "pictures" / "gimbal.png"
+#: The joint angles [deg] of the model's picture: every ring turned, the payload's +x, +y and +z
+#: faces (red, green, blue) towards the camera.
+MODEL_POSE = (-40.0, 35.0, 45.0)
+#: The simulator's model, and the collision pieces that only the clearance sweep adds to it.
+GIMBAL_XML = MODELS_DIR / "gimbal.xml"
+COLLISION = PARTS_DIR / "collision.json"
+#: Where the model finds the meshes, relative to itself (MuJoCo resolves ``meshdir`` against the
+#: MJCF's own folder, so the model loads from any working directory).
+MESHDIR = "parts/mesh"
 #: The joint angles [deg] of the assembled picture: every ring turned, so each shows.
 ASSEMBLED_POSE = (25.0, 35.0, 50.0)
 MANIFEST = PARTS_DIR / "manifest.json"
@@ -1018,8 +1033,8 @@ def _look_at(pos, target) -> str:
 
 #: Which MJCF body carries each part and servo item (the assembly's kinematic tree).
 BODY_OF = {
-    "base": "world",
-    "servo1": "world",
+    "base": "stand",  # a body without a joint: welded to the world
+    "servo1": "stand",
     "outer_ring": "outer_ring",
     "servo2": "outer_ring",
     "horn1": "outer_ring",
@@ -1034,7 +1049,7 @@ BODY_OF = {
 
 
 def servo_geoms(name: str, frame, p=PARAMS) -> dict[str, str]:
-    """MJCF geoms of one servo item: case box (the servo's mass), horn (child side), plug keep-out."""
+    """MJCF geoms of one servo item: case box (the servo's mass), horn (child side)."""
     o, u, v, s = frame
     h = p["case_h"]
     vc = p["axis_from_horn_end"] - h / 2  # case centre along v
@@ -1058,41 +1073,93 @@ def servo_geoms(name: str, frame, p=PARAMS) -> dict[str, str]:
             f'<geom name="{name}_horn" type="cylinder" size="{_f(p["horn_d"] / 2000, p["horn_proud"] / 2000)}" '
             f'pos="{_f(*at(0, 0, p["horn_proud"] / 2))}" {ax} density="0" rgba="{_f(*COLOURS["horn"])}"/>'
         )
-        pu1 = p["plug_u"][1]
-        pv0, pv1 = p["plug_v"]
-        out["plugs"] = (
-            f'<geom name="{name}_plugs" type="box" class="collision" size="{_f(pu1 / 1000, (pv1 - pv0) / 2000, p["plug_space"] / 2000)}" '
-            f'pos="{_f(*at(0, (pv0 + pv1) / 2, -p["case_d"] - p["plug_space"] / 2))}" {ax}/>'
-        )
     return out
 
 
-def build_mjcf(
-    meshes: dict[str, str], masses: dict[str, float], pieces: dict[str, list], servos, explode=None
-) -> str:
-    """The mesh-based MJCF; ``explode`` (body -> offset [m]) moves parts apart for the picture."""
+def plug_keepout(frame, p=PARAMS) -> list[tuple[float, float, float]]:
+    """The 8 corners [mm, assembly frame] of the box behind a servo's back face that its plugs and
+    their cables' bend need (both sockets, across the case's W), kept clear by the sweep."""
+    o, u, v, s = frame
+    pu1 = p["plug_u"][1]
+    pv0, pv1 = p["plug_v"]
+    s0, s1 = -p["case_d"] - p["plug_space"], -p["case_d"]
+    return [
+        tuple(o[k] + du * u[k] + dv * v[k] + ds * s[k] for k in range(3))
+        for du in (-pu1, pu1)
+        for dv in (pv0, pv1)
+        for ds in (s0, s1)
+    ]
+
+
+def collision_pieces(pieces: dict[str, list], servos) -> dict[str, object]:
+    """The clearance sweep's geometry, per MJCF body: convex pieces covering each printed part
+    (``<part>_c<k>``) and each servo's plug keep-out (``servo<k>_plugs``), as vertex lists [m] in
+    the body's frame (the assembly frame: every body's origin is the gimbal centre in the zero
+    pose). ``tests/test_parts.py`` adds them to ``models/gimbal.xml`` as convex mesh geoms."""
+    bodies: dict[str, dict[str, list]] = {}
+
+    def add(body: str, name: str, verts) -> None:
+        bodies.setdefault(body, {})[name] = [[float(_f(c / 1000)) for c in q] for q in verts]
+
+    for part, plist in pieces.items():
+        for k, (_, verts) in enumerate(plist):
+            add(BODY_OF[part], f"{part}_c{k}", verts)
+    for name in ("servo1", "servo2", "servo3"):
+        add(BODY_OF[name], f"{name}_plugs", plug_keepout(servos[name]))
+    return {
+        "generated_by": "models/make_parts.py",
+        "what": "convex collision pieces [m] per body of models/gimbal.xml, in the body frame",
+        "bodies": bodies,
+    }
+
+
+def build_mjcf(meshes: dict[str, str], masses: dict[str, float], servos, explode=None) -> str:
+    """``models/gimbal.xml``: the gimbal made of the parts' meshes, masses [kg] from their printed
+    volumes, each servo case's mass where its sleeve holds it; ``explode`` (body -> offset [m])
+    moves parts apart for the exploded picture.
+
+    ``meshes`` maps a part to its mesh file in ``MESHDIR`` (mm, assembly frame), ``masses`` a
+    part to its printed mass [g]. Names the rest of the code uses (joints ``joint1..3``,
+    actuators ``servo1..3``, the case geoms ``servo<k>_case`` and ``counterweight`` whose masses
+    ``sim.model.load_gimbal`` sets per servo model, the ``payload`` site and ``payload_quat``
+    sensor, the ``oblique`` and ``front`` cameras, the ring bodies) are fixed here.
+    """
     p = PARAMS
     zc = p["centre_height"] / 1000
     explode = explode or {}
     a_lines: list[str] = []
     a = a_lines.append
-    a('<mujoco model="gimbal_printed">')
+    a('<mujoco model="gimbal">')
     a(
         "  <!-- GENERATED by models/make_parts.py from the printable parts (models/parts/): edit that script and regenerate. -->"
     )
     a(
-        "  <!-- Same joints, actuators, sensors, cameras and servo geom names as models/gimbal.xml, so"
+        "  <!-- Three-servo gimbal: outer ring (joint 1, world z), middle ring (joint 2, y), inner ring"
+    )
+    a("       (joint 3, x) carrying the payload; all axes through one centre. In the zero pose the")
+    a(
+        "       payload frame is the world frame, so payload = q_z(t1) q_y(t2) q_x(t3) (intrinsic ZYX)."
     )
     a(
-        "       sim.model.load_gimbal(xml_path=...) loads it; part masses are the printed volumes x PLA"
+        f"       Part masses: the printed volumes x PLA {p['pla_density']} g/cm^3 x infill factor {p['infill_factor']} (printed / solid"
     )
     a(
-        f"       {p['pla_density']} g/cm^3 x infill factor {p['infill_factor']}; servo cases {p['servo_mass']} g where they sit;"
+        "       mass, an estimate), spread uniformly over each part's mesh; servo cases as boxes where the sleeves"
     )
     a(
-        "       group 3 holds the convex collision pieces the clearance sweep measures (tests/test_parts.py). -->"
+        "       hold them. Servo fields (actuators, armature, damping, friction, case and counterweight masses)"
     )
-    a('  <compiler angle="radian" autolimits="true"/>')
+    a(
+        "       are placeholders that sim.model.load_gimbal overwrites (control table + models/servos.toml)."
+    )
+    a(
+        "       The clearance sweep's collision pieces are in parts/collision.json, not here: tests/test_parts.py adds them. -->"
+    )
+    a(f'  <compiler angle="radian" autolimits="true" meshdir="{MESHDIR}"/>')
+    # 2 kHz physics; implicitfast integrates the servo's velocity feedback (back-EMF, D gain,
+    # joint damping) implicitly, which keeps a stiff geared servo stable at this step. No
+    # contacts: the parts keep >= 2 mm apart (the sweep), nothing rests on the floor. One chain is
+    # one constraint island, so island discovery would only cost time.
     a(
         '  <option timestep="0.0005" integrator="implicitfast"><flag contact="disable" island="disable"/></option>'
     )
@@ -1107,18 +1174,12 @@ def build_mjcf(
     )
     for name, file in meshes.items():
         a(f'    <mesh name="{name}" file="{file}" scale="0.001 0.001 0.001" inertia="exact"/>')
-    for part, plist in pieces.items():
-        for k, (_, verts) in enumerate(plist):
-            vs = _f(*[c / 1000 for q in verts for c in q])
-            a(f'    <mesh name="{part}_c{k}" vertex="{vs}"/>')
     a("  </asset>")
     a("  <default>")
     a('    <geom contype="0" conaffinity="0"/>')
     a('    <joint type="hinge" armature="0" damping="0" frictionloss="0"/>')
     a('    <default class="visual"><geom type="mesh" group="2"/></default>')
-    a(
-        '    <default class="collision"><geom type="mesh" group="3" density="0" rgba=".9 .2 .9 .3"/></default>'
-    )
+    a('    <default class="decor"><geom group="2" density="0"/></default>')
     a("  </default>")
     a("  <worldbody>")
     a(
@@ -1140,10 +1201,24 @@ def build_mjcf(
     a(
         f'    <camera name="close" pos="{_f(*close)}" xyaxes="{_look_at(close, (0.0, 0.0, 0.27))}" fovy="45"/>'
     )
-    expl = (0.55, -1.05, 0.78)
-    a(
-        f'    <camera name="exploded" pos="{_f(*expl)}" xyaxes="{_look_at(expl, (0.17, 0.0, 0.36))}" fovy="45"/>'
-    )
+    if explode:
+        expl = (0.55, -1.05, 0.78)
+        a(
+            f'    <camera name="exploded" pos="{_f(*expl)}" xyaxes="{_look_at(expl, (0.17, 0.0, 0.36))}" fovy="45"/>'
+        )
+    # A fixed world frame on the base plate's +x +y corner (in view of the oblique camera),
+    # massless: x red, y green, z blue (the payload's tiles use the same colours for its axes).
+    plate_x, plate_y, plate_t = p["base_plate"]
+    corner = (plate_x / 2000 - 0.02, plate_y / 2000 - 0.02, plate_t / 1000)
+    for nm, step, col in (
+        ("x", (0.06, 0, 0), COLOURS["tile_xpos"]),
+        ("y", (0, 0.05, 0), COLOURS["tile_ypos"]),
+        ("z", (0, 0, 0.06), COLOURS["tile_zpos"]),
+    ):
+        end = tuple(c + d for c, d in zip(corner, step, strict=True))
+        a(
+            f'    <geom name="world_{nm}" class="decor" type="cylinder" size="0.003" fromto="{_f(*corner, *end)}" rgba="{_f(*col)}"/>'
+        )
 
     def part_geoms(part: str, indent: str) -> None:
         rgba = COLOURS[part]
@@ -1155,10 +1230,8 @@ def build_mjcf(
                 a(
                     f'{indent}<geom name="tile_{t}" class="visual" mesh="tile_{t}" mass="{masses["tile_" + t] / 1000:.6g}" rgba="{_f(*COLOURS["tile_" + t])}"/>'
                 )
-        for k in range(len(pieces[part])):
-            a(f'{indent}<geom name="{part}_c{k}" class="collision" mesh="{part}_c{k}"/>')
 
-    def servo(name: str, indent: str, keys=("case", "plugs")) -> None:
+    def servo(name: str, indent: str, keys=("case",)) -> None:
         g = servo_geoms(name, servos[name])
         for k in keys:
             if k in g:
@@ -1214,6 +1287,7 @@ def build_mjcf(
     a("  </worldbody>")
     a("  <actuator>")
     for i in (1, 2, 3):
+        # Placeholder (an XL430-W250 at 12 V); load_gimbal replaces it per the config's servo.
         a(
             f'    <dcmotor name="servo{i}" joint="joint{i}" group="1" input="pos" nominal="12 1.5 6.388"/>'
         )
@@ -1248,9 +1322,11 @@ def _sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def render(xml_path: Path, out: Path, camera: str, qpos_deg=(0.0, 0.0, 0.0)) -> None:
+def render(
+    xml_path: Path, out: Path, camera: str, qpos_deg=(0.0, 0.0, 0.0), size=(1280, 960)
+) -> None:
     """Render an MJCF from ``camera`` at joint angles ``qpos_deg`` with MuJoCo offscreen
-    (MUJOCO_GL=egl, or osmesa) to a PNG, collision pieces hidden."""
+    (MUJOCO_GL=egl, or osmesa) to a PNG of ``size`` (width, height) [px], group 3 hidden."""
     import os
 
     os.environ.setdefault("MUJOCO_GL", "egl")
@@ -1261,7 +1337,7 @@ def render(xml_path: Path, out: Path, camera: str, qpos_deg=(0.0, 0.0, 0.0)) -> 
     d = mujoco.MjData(m)
     d.qpos[:] = [math.radians(q) for q in qpos_deg]
     mujoco.mj_forward(m, d)
-    with mujoco.Renderer(m, height=960, width=1280) as r:
+    with mujoco.Renderer(m, height=size[1], width=size[0]) as r:
         opt = mujoco.MjvOption()
         opt.geomgroup[:] = [1, 1, 1, 0, 0, 0]
         r.update_scene(d, camera=camera, scene_option=opt)
@@ -1295,7 +1371,7 @@ def main(argv: list[str]) -> int:
             )
         v, f = tessellate(shape, p["mesh_tolerance"], p["angular_tolerance"])
         write_stl(PARTS_DIR / "mesh" / f"{name}.stl", v, f)
-        meshes[name] = f"mesh/{name}.stl"
+        meshes[name] = f"{name}.stl"  # in MESHDIR
         vol = shape.volume / 1000.0  # cm^3
         masses[name] = vol * solid_density
         figures["parts"][name] = {
@@ -1346,21 +1422,24 @@ def main(argv: list[str]) -> int:
         "steel_g": round(steel, 1),
         "steel_cm3": round(steel / p["steel_density"], 2),
     }
-    xml = build_mjcf(meshes, masses, g.pieces, g.servos)
-    (PARTS_DIR / "gimbal_printed.xml").write_text(xml)
-    exploded = build_mjcf(meshes, masses, g.pieces, g.servos, explode=EXPLODE)
-    tmp = PARTS_DIR / "_exploded.xml"
-    tmp.write_text(exploded)
+    GIMBAL_XML.write_text(build_mjcf(meshes, masses, g.servos))
+    COLLISION.write_text(
+        json.dumps(collision_pieces(g.pieces, g.servos), separators=(",", ":")) + "\n"
+    )
+    # Next to gimbal.xml, so that its meshdir holds.
+    tmp = MODELS_DIR / "_exploded.xml"
+    tmp.write_text(build_mjcf(meshes, masses, g.servos, explode=EXPLODE))
     try:
         if pictures:
             render(tmp, PICTURE, "exploded")
-            render(PARTS_DIR / "gimbal_printed.xml", PICTURE_ASSEMBLED, "close", ASSEMBLED_POSE)
+            render(GIMBAL_XML, PICTURE_ASSEMBLED, "close", ASSEMBLED_POSE)
+            render(GIMBAL_XML, PICTURE_MODEL, "oblique", MODEL_POSE, size=(640, 480))
     finally:
         tmp.unlink()
     outputs = sorted(
         q
         for q in PARTS_DIR.rglob("*")
-        if q.is_file() and q.suffix in (".step", ".stl", ".3mf", ".xml")
+        if q.is_file() and q.suffix in (".step", ".stl", ".3mf", ".json") and q != MANIFEST
     )
     manifest = {
         "generated_by": "models/make_parts.py",
@@ -1371,12 +1450,14 @@ def main(argv: list[str]) -> int:
         "servo_frames_mm": {k: [list(x) for x in fr] for k, fr in g.servos.items()},
         "figures": figures,
         "outputs": {str(q.relative_to(PARTS_DIR)): _sha256(q) for q in outputs},
+        "model": {"gimbal.xml": _sha256(GIMBAL_XML)},  # models/gimbal.xml
     }
     MANIFEST.write_text(json.dumps(manifest, indent=1, sort_keys=True) + "\n")
     total = sum(q.stat().st_size for q in outputs)
     print(f"wrote {len(outputs)} files to {PARTS_DIR} ({total / 1e6:.1f} MB) and {MANIFEST.name}")
+    print(f"wrote {GIMBAL_XML}")
     if pictures:
-        print(f"wrote {PICTURE} and {PICTURE_ASSEMBLED.name}")
+        print(f"wrote {PICTURE}, {PICTURE_ASSEMBLED.name} and {PICTURE_MODEL.name}")
     return 0
 
 

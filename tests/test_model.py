@@ -106,15 +106,24 @@ def test_datasheet_values_reach_the_compiled_model() -> None:
 
 
 def test_gimbal_is_balanced_about_the_middle_and_inner_axes() -> None:
-    # A balanced gimbal (counterweight opposite servo 3): gravity exerts no torque in any pose.
+    """The counterweight balances servo 3, and the printed rings are nearly symmetric: in any pose
+    gravity loads joints 2 and 3 by less than what would sag the servo by half an encoder tick
+    (stiffness x tick / 2: the reading cannot see it), and joint 1 (vertical) not at all. The
+    printed parts' centres of mass lie 0.41 mm (middle subtree) and 0.11 mm (inner) off their
+    axes (tests/test_parts.py), so the load is not zero: up to ~1.6 mN m on joint 2."""
     g = load_gimbal()
     m, d = g.model, g.data
+    bound = min(s.stiffness(g.supply_voltage) for s in g.servos) * TICK / 2
     rng = np.random.default_rng(3)
-    for angles in rng.uniform(-math.pi, math.pi, (20, 3)):
+    worst = np.zeros(3)
+    for angles in rng.uniform(-math.pi, math.pi, (200, 3)):
         d.qpos[:] = angles
         d.qvel[:] = 0
         mujoco.mj_forward(m, d)
-        assert np.abs(d.qfrc_bias).max() < 1e-9
+        worst = np.maximum(worst, np.abs(d.qfrc_bias))
+    assert worst[0] < 1e-9
+    # 4.2 mN m for the XL430 at 12 V: the middle subtree's centre of mass ~1.1 mm off its axis.
+    assert worst[1:].max() <= bound, f"gravity torques {worst} N m, half a tick's sag {bound}"
 
 
 def _step_response(servo: str, joint: int, step: float, seconds: float, friction: bool = True):

@@ -1,7 +1,7 @@
-"""The printable parts (models/parts/, from models/make_parts.py) fit, move and match the model.
+"""The printable parts (models/parts/, from models/make_parts.py) fit, move and are the model.
 
-These tests read the committed outputs only (STL, MJCF, manifest): build123d is not needed.
-Run with ``-s`` to see the measured figures.
+These tests read the committed outputs only (STL, models/gimbal.xml, the collision pieces, the
+manifest): build123d is not needed. Run with ``-s`` to see the measured figures.
 """
 
 from __future__ import annotations
@@ -11,6 +11,7 @@ import importlib.util
 import itertools
 import json
 import math
+import os
 import tomllib
 from pathlib import Path
 
@@ -21,8 +22,9 @@ from scipy.spatial import ConvexHull
 
 ROOT = Path(__file__).resolve().parent.parent
 PARTS = ROOT / "models" / "parts"
-XML = PARTS / "gimbal_printed.xml"
+XML = ROOT / "models" / "gimbal.xml"  # the simulator's model (sim.model.GIMBAL_XML)
 MANIFEST = json.loads((PARTS / "manifest.json").read_text())
+COLLISION = json.loads((PARTS / "collision.json").read_text())
 P = MANIFEST["params"]
 GAP_GOAL = 2.0  # [mm] smallest clearance between parts moving against each other
 HORIZON = 0.010  # [m] the sweep measures gaps up to this; farther pairs are only "farther"
@@ -48,9 +50,32 @@ def stl_files() -> list[Path]:
     return sorted(PARTS.rglob("*.stl"))
 
 
+def collision_spec() -> mujoco.MjSpec:
+    """models/gimbal.xml with the clearance sweep's convex pieces (models/parts/collision.json)
+    added to their bodies as massless group-3 mesh geoms. Only the sweep needs them: in the model
+    itself ~400 more geoms would make every physics step of every run ~2.4x slower."""
+    spec = mujoco.MjSpec.from_file(str(XML))
+    for body, pieces in COLLISION["bodies"].items():
+        b = spec.body(body)
+        for name, verts in pieces.items():
+            spec.add_mesh(name=name, uservert=np.ravel(verts).tolist())
+            b.add_geom(
+                name=name,
+                type=mujoco.mjtGeom.mjGEOM_MESH,
+                meshname=name,
+                group=3,
+                density=0.0,
+                contype=0,
+                conaffinity=0,
+                rgba=[0.9, 0.2, 0.9, 0.3],
+            )
+    return spec
+
+
 @pytest.fixture(scope="module")
 def model() -> mujoco.MjModel:
-    return mujoco.MjModel.from_xml_path(str(XML))
+    """The model with the collision pieces (see collision_spec)."""
+    return collision_spec().compile()
 
 
 # ---- the outputs are the parameters' -------------------------------------------------------------
@@ -71,7 +96,7 @@ def test_outputs_match_parameters() -> None:
     on_disk = {
         str(q.relative_to(PARTS))
         for q in PARTS.rglob("*")
-        if q.suffix in (".step", ".stl", ".3mf", ".xml")
+        if q.suffix in (".step", ".stl", ".3mf", ".json", ".xml") and q.name != "manifest.json"
     }
     assert on_disk == set(listed), (
         f"files not in the manifest or missing: {sorted(on_disk ^ set(listed))}"
@@ -80,6 +105,9 @@ def test_outputs_match_parameters() -> None:
         assert hashlib.sha256((PARTS / rel).read_bytes()).hexdigest() == digest, (
             f"{rel} edited by hand"
         )
+    assert hashlib.sha256(XML.read_bytes()).hexdigest() == MANIFEST["model"]["gimbal.xml"], (
+        "models/gimbal.xml edited by hand: edit models/make_parts.py and regenerate"
+    )
 
 
 # ---- meshes ------------------------------------------------------------------------------------
@@ -295,7 +323,7 @@ def test_parts_clear_each_other_through_the_ranges(model: mujoco.MjModel) -> Non
 def test_sweep_finds_a_collision_when_there_is_one() -> None:
     """The sweep is able to fail: with the inner ring moved 5 mm along +x its drive boss runs into
     servo 3's case (2 mm clearance at the horn face before)."""
-    spec = mujoco.MjSpec.from_file(str(XML))
+    spec = collision_spec()
     spec.body("inner_ring").pos = [0.005, 0.0, 0.0]
     worst, _ = sweep(spec.compile(), steps=(90.0, 60.0, 90.0))
     (a, b), (d, _) = min(worst.items(), key=lambda kv: kv[1][0])
@@ -420,16 +448,185 @@ def test_masses_are_the_printed_volumes(model: mujoco.MjModel) -> None:
         assert model.body_mass[b] * 1000 == pytest.approx(grams, rel=2e-3), body
 
 
-def test_load_gimbal_takes_the_printed_model() -> None:
-    """sim.model.load_gimbal compiles the printed MJCF with the servo models (same names as
-    models/gimbal.xml) and the joints' axes are the config's."""
-    from sim.model import MODEL_AXES, load_gimbal
+# ---- the simulator's model is the parts --------------------------------------------------------
 
-    g = load_gimbal(xml_path=XML)
+#: What each moving body carries: its parts' meshes (drawn and weighed) and its servo-case boxes.
+CARRIES = {
+    "outer_ring": (("outer_ring",), ("servo2",)),
+    "middle_ring": (("middle_ring",), ("servo3", "counterweight")),
+    "inner_ring": (
+        ("inner_ring", "payload", *(f"tile_{a}{s}" for a in "xyz" for s in ("pos", "neg"))),
+        (),
+    ),
+}
+
+
+def _mesh_inertia(path: Path, mass: float) -> tuple[np.ndarray, np.ndarray]:
+    """(centre of mass [m], inertia about it [kg m^2], (3, 3)) of a closed STL [mm] of ``mass``
+    [kg] spread uniformly, by signed tetrahedra from the origin (independent of MuJoCo)."""
+    v, f = read_stl(path)
+    a, b, c = (v[f[:, k]] / 1000 for k in range(3))
+    vol = np.einsum("ij,ij->i", a, np.cross(b, c)) / 6
+    com = ((a + b + c) / 4 * vol[:, None]).sum(0) / vol.sum()
+    # Second moments of each tetrahedron (0, a, b, c): V/20 (sum of the vertex products + its
+    # diagonal), so C = sum over vertices of x x^T + (sum x)(sum x)^T, scaled by V/20.
+    s = a + b + c
+    second = (
+        np.einsum("i,ij,ik->jk", vol, a, a)
+        + np.einsum("i,ij,ik->jk", vol, b, b)
+        + np.einsum("i,ij,ik->jk", vol, c, c)
+        + np.einsum("i,ij,ik->jk", vol, s, s)
+    ) / 20
+    density = mass / vol.sum()
+    cov = density * second - mass * np.outer(com, com)  # about the centre of mass
+    return com, np.trace(cov) * np.eye(3) - cov
+
+
+def _box_inertia(servo: str) -> tuple[np.ndarray, np.ndarray]:
+    """(centre [m], inertia about it [kg m^2]) of a servo-case box of 57.2 g where its sleeve
+    holds it (the manifest's servo frame)."""
+    o, u, vv, s = (np.array(x, dtype=float) for x in MANIFEST["servo_frames_mm"][servo])
+    vc = P["axis_from_horn_end"] - P["case_h"] / 2
+    centre = (o + vc * vv - P["case_d"] / 2 * s) / 1000
+    w, h, d = (P[k] / 1000 for k in ("case_w", "case_h", "case_d"))
+    m = P["servo_mass"] / 1000
+    local = m / 12 * np.diag([h * h + d * d, w * w + d * d, w * w + h * h])
+    rot = np.column_stack([u, vv, s])
+    return centre, rot @ local @ rot.T
+
+
+def _about_centre(mass: float, com: np.ndarray, inertia: np.ndarray) -> np.ndarray:
+    """Inertia about the gimbal centre (parallel axes), from one about the centre of mass."""
+    return inertia + mass * (com @ com * np.eye(3) - np.outer(com, com))
+
+
+@pytest.mark.parametrize("body", sorted(CARRIES))
+def test_inertias_are_the_printed_parts_and_the_servos(body: str) -> None:
+    """Each moving body's inertia about the gimbal centre, as the simulator compiles it
+    (sim.model.load_gimbal, XL430-W250s), is the sum of its parts' meshes at their printed masses
+    (CAD volume x PLA density x infill factor, uniform) and its 57.2 g case boxes where the sleeves
+    hold them (+ the 3 g IMU board on the payload), computed here from the STLs: within 0.5 %."""
+    from sim.model import load_gimbal
+
+    per_cm3 = P["pla_density"] * P["infill_factor"]
+    parts, servos = CARRIES[body]
+    total = np.zeros((3, 3))
+    mass = 0.0
+    for part in parts:
+        m = MANIFEST["figures"]["parts"][part]["volume_cm3"] * per_cm3 / 1000
+        com, inertia = _mesh_inertia(PARTS / "mesh" / f"{part}.stl", m)
+        total += _about_centre(m, com, inertia)
+        mass += m
+    for servo in servos:
+        com, inertia = _box_inertia(servo)
+        total += _about_centre(P["servo_mass"] / 1000, com, inertia)
+        mass += P["servo_mass"] / 1000
+    if body == "inner_ring":  # the IMU board, a 3 g box in its pocket
+        bw, bh, bt = (x / 1000 for x in P["imu_board"])
+        y = (-P["cube"] / 2 + P["imu_pocket_depth"] - P["imu_standoff"]) / 1000 - bt / 2
+        board = 0.003 / 12 * np.diag([bt * bt + bh * bh, bw * bw + bh * bh, bw * bw + bt * bt])
+        total += _about_centre(0.003, np.array([0.0, y, 0.0]), board)
+        mass += 0.003
+    g = load_gimbal()
+    m = g.model
+    b = m.body(body).id
+    rot = np.zeros(9)
+    mujoco.mju_quat2Mat(rot, m.body_iquat[b])
+    rot = rot.reshape(3, 3)
+    compiled = _about_centre(
+        m.body_mass[b], m.body_ipos[b], rot @ np.diag(m.body_inertia[b]) @ rot.T
+    )
+    print(
+        f"\n{body}: {mass * 1000:.1f} g, inertia about the centre [1e-3 kg m^2]: diagonal "
+        f"{np.round(np.diag(compiled) * 1e3, 3)}"
+    )
+    assert m.body_mass[b] == pytest.approx(mass, rel=2e-3)
+    np.testing.assert_allclose(compiled, total, rtol=0, atol=5e-3 * np.abs(total).max())
+
+
+def test_simulated_masses_follow_the_servo_models() -> None:
+    """load_gimbal puts each configured servo's mass (models/servos.toml) on the body that carries
+    its case, and servo 3's on the counterweight too; the printed parts' masses stay."""
+    from sim.model import load_gimbal, servo_model
+
+    xl, xm = servo_model("XL430-W250").mass_kg, servo_model("XM430-W350").mass_kg
+    raw = mujoco.MjModel.from_xml_path(str(XML))
+    g = load_gimbal(("XL430-W250", "XM430-W350", "XM430-W350")).model
+    servo = P["servo_mass"] / 1000
+
+    def mass(m: mujoco.MjModel, body: str) -> float:
+        return float(m.body_mass[m.body(body).id])
+
+    assert mass(g, "stand") == pytest.approx(mass(raw, "stand") - servo + xl, abs=1e-9)
+    assert mass(g, "outer_ring") == pytest.approx(mass(raw, "outer_ring") - servo + xm, abs=1e-9)
+    assert mass(g, "middle_ring") == pytest.approx(
+        mass(raw, "middle_ring") - 2 * servo + 2 * xm, abs=1e-9
+    )
+    assert mass(g, "inner_ring") == pytest.approx(mass(raw, "inner_ring"), abs=1e-12)
+
+
+@pytest.mark.parametrize("part", sorted(MANIFEST["figures"]["parts"]))
+def test_model_meshes_are_the_committed_parts(part: str) -> None:
+    """Every part's geom in models/gimbal.xml draws models/parts/mesh/<part>.stl: the compiled
+    mesh, put back in its body's frame, has the STL's vertices (to float precision), and the file
+    it names is that STL."""
+    spec = mujoco.MjSpec.from_file(str(XML))
+    assert (XML.parent / spec.meshdir / spec.mesh(part).file).resolve() == (
+        PARTS / "mesh" / f"{part}.stl"
+    )
+    m = spec.compile()
+    g = m.geom(part)
+    assert (
+        m.geom_type[g.id] == mujoco.mjtGeom.mjGEOM_MESH and m.mesh(part).id == m.geom_dataid[g.id]
+    )
+    mesh = m.geom_dataid[g.id]
+    a, n = m.mesh_vertadr[mesh], m.mesh_vertnum[mesh]
+    rot = np.zeros(9)
+    mujoco.mju_quat2Mat(rot, m.geom_quat[g.id])
+    verts = m.mesh_vert[a : a + n].astype(float) @ rot.reshape(3, 3).T + m.geom_pos[g.id]
+    stl, _ = read_stl(PARTS / "mesh" / f"{part}.stl")
+    assert len(verts) == len(stl)
+    np.testing.assert_allclose(
+        np.sort(verts * 1000, axis=0), np.sort(stl, axis=0), rtol=0, atol=1e-3
+    )
+
+
+def test_model_carries_no_collision_pieces() -> None:
+    """The collision pieces stay out of the simulator's model (collision.json, added by the
+    sweep only): every geom of models/gimbal.xml is a part, a servo item, the IMU board or decor."""
+    m = mujoco.MjModel.from_xml_path(str(XML))
+    names = {m.geom(g).name for g in range(m.ngeom)}
+    pieces = {n for body in COLLISION["bodies"].values() for n in body}
+    assert pieces and not names & pieces
+    assert m.ngeom <= 30, sorted(names)
+
+
+def test_model_loads_from_any_working_directory(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The meshes are found relative to models/gimbal.xml, not to the working directory: the model
+    loads by an absolute and by a relative path from elsewhere, and load_gimbal works there."""
+    from sim.model import load_gimbal
+
+    monkeypatch.chdir(tmp_path)
+    assert not (tmp_path / "parts").exists()
+    for path in (XML, Path(os.path.relpath(XML, tmp_path))):
+        assert mujoco.MjModel.from_xml_path(str(path)).nmesh == len(MANIFEST["figures"]["parts"])
+    assert load_gimbal().model.nmesh == len(MANIFEST["figures"]["parts"])
+
+
+def test_load_gimbal_takes_the_parts_model() -> None:
+    """sim.model.load_gimbal compiles models/gimbal.xml (the parts' model) by default, with the
+    joints' axes the config's through the gimbal centre."""
+    from sim.model import GIMBAL_XML, MODEL_AXES, load_gimbal
+
+    assert GIMBAL_XML.resolve() == XML.resolve()
+    g = load_gimbal()
     for k, name in enumerate(("joint1", "joint2", "joint3")):
         j = mujoco.mj_name2id(g.model, mujoco.mjtObj.mjOBJ_JOINT, name)
         np.testing.assert_allclose(g.model.jnt_axis[j], MODEL_AXES[k])
         np.testing.assert_allclose(g.model.jnt_pos[j], 0.0, atol=1e-12)
+    np.testing.assert_allclose(g.data.xpos[g.model.body("outer_ring").id], [0, 0, 0.3])
 
 
 def test_imu_site_is_the_stated_mount(model: mujoco.MjModel) -> None:

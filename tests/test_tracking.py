@@ -304,7 +304,8 @@ def _edited_config(tmp_path: Path, edits: dict[str, str]) -> Path:
 
 def test_tracking_bound_is_violated_beyond_the_servo_model(tmp_path: Path) -> None:
     """Joint limits near the XL430's no-load speed (61 rpm = 366°/s at 12 V) and accelerations
-    of 20000°/s²: the planner obeys them, the servo's P loop cannot, and the error shows it."""
+    of 20000°/s²: the planner obeys them, the servo's P loop cannot, and the error shows it (3.9°
+    on the printed gimbal's model; 5.9° on the heavier plain rings it replaced)."""
     config = _edited_config(
         tmp_path,
         {
@@ -318,10 +319,10 @@ def test_tracking_bound_is_violated_beyond_the_servo_model(tmp_path: Path) -> No
     assert max(max(s.peak_joint_speed) for s in fast.trajectory.segments) > math.radians(300)
     err = fast.error_deg()
     worst = float(err[_moving(fast)].max())
-    assert worst > 3 * MAX_MOVING_DEG, f"max error {worst:.3f}° did not break the bound"
+    assert worst > 2 * MAX_MOVING_DEG, f"max error {worst:.3f}° did not break the bound"
     # ... and it is reported: by the loop's result and in the sidecar.
-    assert fast.outcome.result.max_err_deg > 3 * MAX_MOVING_DEG
-    assert fast.sidecar["ended"]["result"]["max_err_deg"] > 3 * MAX_MOVING_DEG
+    assert fast.outcome.result.max_err_deg > 2 * MAX_MOVING_DEG
+    assert fast.sidecar["ended"]["result"]["max_err_deg"] > 2 * MAX_MOVING_DEG
 
 
 def _run_basic_with_lead(lead: tuple[float, float, float]) -> np.ndarray:
