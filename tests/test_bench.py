@@ -33,9 +33,11 @@ def test_bench_bus_never_beats_the_wire():
         # bytes of one Sync Write and one Sync Read with its replies.
         assert 0 < f["full"] <= f["limit"], name
         assert 0 < f["bare"] <= f["limit"], name
-        # With an IMU read too (its reader thread here, the sensor emulated in a process).
-        assert 0 < f["full+bno08x-rvc"] <= f["limit"], name
-        assert 0 < f["full+bno055"] <= f["limit"], name
+        # With an IMU read too (its reader in a process, the sensor emulated in another), and
+        # the bare loop it is judged against, beside that emulator.
+        for sensor in ("bno08x-rvc", "bno055"):
+            assert 0 < f[f"full+{sensor}"] <= f["limit"], name
+            assert 0 < f[f"bare beside {sensor}"] <= f["limit"], name
     assert "full/bare" in out.getvalue() and "+ BNO055" in out.getvalue()
 
 

@@ -13,10 +13,12 @@ At 1 Mbps and 4 Mbps, three figures side by side:
    short that it never sleeps (its late ticks are the point here, not a fault), timed over its
    ticks as the bare loop is over its cycles (connecting and torque-on are not part of a cycle).
 
-Then the full loop twice more, reading an IMU too: a BNO08x streaming its frames, and a BNO055
-polled at 100 Hz, each emulated in a process of its own (an IMU is hardware of its own) and read
-as a run reads it, by :class:`controller.imu.process.ImuProcess` (its reader in a process of its
-own too): what reading it costs the loop, as a share of the bare loop (the goal: at least 90 %).
+Then, for each IMU (a BNO08x streaming its frames, a BNO055 polled at 100 Hz), emulated in a
+process of its own (an IMU is hardware of its own): the bare loop again and the full loop reading
+it as a run reads it, by :class:`controller.imu.process.ImuProcess` (its reader in a process of
+its own too): what reading it costs the loop, as a share of the bare loop (the goal: at least
+90 %). Both run beside the emulator, whose own work (~3 % of the host's core here) a real sensor
+does not ask of the host: the ratio is the reading's cost alone.
 
 The emulator runs in a process of its own (as servos are hardware of their own: the host's
 loop gets its core to itself) with ``--wire-timing``: an instruction reaches the servos only
@@ -30,6 +32,7 @@ Figures vary with the machine; the ratios mean the most.
 from __future__ import annotations
 
 import contextlib
+import itertools
 import math
 import os
 import signal
@@ -50,6 +53,7 @@ from controller.planner import plan
 from controller.runlog import RunLog
 from controller.tour import Tour, Waypoint
 from sim.emulator.priority import as_hardware
+from sim.imu_emulator import IMU_SENSORS
 
 IDS = (1, 2, 3)
 ADDR_GOAL, ADDR_PRESENT = 116, 132
@@ -269,43 +273,47 @@ def main(quick: bool = False, out: TextIO | None = None) -> dict[str, Any]:
                     turns=turns,
                 ):
                     pass
-                bares, fulls, rvcs, bno055s = [], [], [], []
-                there = False  # the gimbal at the yaw (else at zero)
+                bares, fulls = [], []
+                # Per sensor: the bare loop and the full loop reading it, both beside its
+                # emulator (a real IMU costs the host nothing; its emulator costs this host's
+                # core ~3 % of its time: 100 wake-ups a second, ~0.3 ms each on this VM).
+                beside: dict[str, list[float]] = {s: [] for s in IMU_SENSORS}
+                reading: dict[str, list[float]] = {s: [] for s in IMU_SENSORS}
+                targets = itertools.cycle((yaw, 0.0))  # there and back: each run from the last
                 for _ in range(repeats):
                     bares.append(bare_loop(port, baud, fast, cycles))
-                    for runs, sensor in ((fulls, None), (rvcs, "bno08x-rvc"), (bno055s, "bno055")):
-                        # There and back: each run starts where the last one ended.
-                        target = 0.0 if there else yaw
-                        there = not there
-                        with contextlib.ExitStack() as stack:
-                            imu = None
-                            if sensor is not None:  # only for its own runs
-                                imu = (sensor, stack.enter_context(imu_emulator(sensor)))
-                            runs.append(full_loop(port, baud, fast, target, turns, imu)[0])
-                bare, full = max(bares), max(fulls)
-                with_rvc, with_bno055 = max(rvcs), max(bno055s)
+                    fulls.append(full_loop(port, baud, fast, next(targets), turns)[0])
+                    for sensor in IMU_SENSORS:
+                        with imu_emulator(sensor) as imu_port:
+                            beside[sensor].append(bare_loop(port, baud, fast, cycles))
+                            imu = (sensor, imu_port)
+                            rate = full_loop(port, baud, fast, next(targets), turns, imu)[0]
+                            reading[sensor].append(rate)
+                bare, full_rate = max(bares), max(fulls)
+                with_imu = {s: max(reading[s]) / max(beside[s]) for s in IMU_SENSORS}
             limit = limit_hz(baud, fast)
-            host_ms = (1 / full - 1 / bare) * 1e3
+            host_ms = (1 / full_rate - 1 / bare) * 1e3
             name = "fast" if fast else "plain"
             figures[f"{baud}/{name}"] = {
                 "limit": limit,
                 "bare": bare,
-                "full": full,
-                "full+bno08x-rvc": with_rvc,
-                "full+bno055": with_bno055,
+                "full": full_rate,
+                **{f"bare beside {s}": max(beside[s]) for s in IMU_SENSORS},
+                **{f"full+{s}": max(reading[s]) for s in IMU_SENSORS},
             }
             print(
                 f"  {baud:>9}  {name:5}  {cycle_bytes(fast=fast):>5}  {limit:6.0f} Hz  "
-                f"{bare:6.0f} Hz ({bare / limit:4.0%})  {full:6.0f} Hz ({full / limit:4.0%})  "
-                f"{full / bare:9.0%}  {host_ms:7.3f} ms  {with_rvc / bare:9.0%}  "
-                f"{with_bno055 / bare:9.0%}",
+                f"{bare:6.0f} Hz ({bare / limit:4.0%})  "
+                f"{full_rate:6.0f} Hz ({full_rate / limit:4.0%})  "
+                f"{full_rate / bare:9.0%}  {host_ms:7.3f} ms  {with_imu['bno08x-rvc']:9.0%}  "
+                f"{with_imu['bno055']:9.0%}",
                 file=out,
             )
     print(
         "  (limit: wire time only; bare SDK and full loop as % of it; host/cycle: the full "
         "loop's extra time per cycle over the bare loop; + BNO08x, + BNO055: the full loop "
-        "reading an IMU too (its reader in a process of its own, the emulated sensor in its "
-        "own), as % of the bare loop)",
+        "reading an IMU too (its reader in a process of its own, as a run's), as % of the bare "
+        "loop, both beside the IMU's emulator, which a real sensor does not need)",
         file=out,
     )
     return figures

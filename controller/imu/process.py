@@ -65,8 +65,10 @@ __all__ = ["STARTUP_S", "ImuProcess", "main"]
 STARTUP_S = 15.0
 #: How long ``close()`` waits for the child to stop before it is killed [s].
 STOP_S = 2.0
-#: How often the child looks at its stdin, its reader's fault and its counts [s].
-WATCH_S = 0.02
+#: How often the child looks at its parser's counts when no frame brings them [s]: they matter
+#: when bytes come that make no frame (a wrong baud rate), for the parent's diagnosis. Seldom:
+#: each wake-up of an idle process costs a core ~0.3 ms on a virtual machine (measured here).
+COUNTS_S = 0.1
 
 _HEADER = struct.Struct("<HB")  # payload length, kind
 _READING = struct.Struct("<5dq")  # t, w, x, y, z, index
@@ -339,8 +341,18 @@ def main(argv: list[str] | None = None) -> int:
         sent = _counts(imu.stats)
         out.send(b"R", _READING.pack(reading.t, *reading.q, reading.index) + sent)
 
+    def fault(what: str) -> None:  # in the reader's thread, as it ends
+        with contextlib.suppress(BrokenPipeError):
+            out.send(b"F", what.encode(), must=True)
+
     imu = SerialImu(
-        sensor, port, baudrate=int(baud), first_frame=0, poll_period=float(poll), on_reading=forward
+        sensor,
+        port,
+        baudrate=int(baud),
+        first_frame=0,
+        poll_period=float(poll),
+        on_reading=forward,
+        on_fault=fault,
     )
     try:
         try:
@@ -350,20 +362,15 @@ def main(argv: list[str] | None = None) -> int:
             return 1
         try:
             out.send(b"O", must=True)
-            while True:
-                readable, _, _ = select.select([stdin], [], [], WATCH_S)
+            while imu.fault is None:
+                readable, _, _ = select.select([stdin], [], [], COUNTS_S)
                 if readable and not os.read(stdin, 4096):
                     return 0  # stdin closed: the parent is done, or gone
-                if imu.fault is not None:
-                    out.send(b"F", imu.fault.encode(), must=True)
-                    return 1
-                if imu.calibration is not None and imu.calibration != calibration:
-                    calibration = imu.calibration
-                    out.send(b"C", bytes((calibration,)))
                 counts = _counts(imu.stats)
                 if counts != sent:  # bytes without a frame: the parent's diagnosis needs them
                     sent = counts
                     out.send(b"S", counts)
+            return 1  # the fault went to the parent as it happened
         finally:
             imu.close()
     except BrokenPipeError:

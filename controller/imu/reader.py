@@ -147,8 +147,9 @@ class SerialImu(_Health):
     """A ``SENSORS`` sensor on ``port`` (see the module docstring). ``clock`` stamps arrivals
     (default ``time.monotonic``); ``silence`` [s] is how long a quiet sensor is trusted;
     ``poll_period`` [s] paces a BNO055's reads (its fusion's 100 Hz; 0 for as fast as it
-    answers, as an emulator in lockstep with a simulation wants); ``on_reading`` is called in
-    the thread with each reading (the process reader forwards them so)."""
+    answers, as an emulator in lockstep with a simulation wants); ``on_reading`` and
+    ``on_fault`` are called in the thread with each reading and with the fault that ends it
+    (the process reader forwards them so, the moment they happen)."""
 
     def __init__(
         self,
@@ -161,6 +162,7 @@ class SerialImu(_Health):
         first_frame: float = FIRST_FRAME_S,
         poll_period: float = BNO055_PERIOD_S,
         on_reading: Callable[[ImuReading], None] | None = None,
+        on_fault: Callable[[str], None] | None = None,
     ) -> None:
         if sensor not in SENSORS:
             raise ImuError(f"IMU sensor {sensor!r}: expected one of {', '.join(SENSORS)}")
@@ -170,7 +172,7 @@ class SerialImu(_Health):
         self.clock = clock
         self.silence, self.first_frame = silence, first_frame
         self.poll_period = poll_period
-        self.on_reading = on_reading
+        self.on_reading, self.on_fault = on_reading, on_fault
         self.calibration: int | None = None
         self.rvc = rvc.RvcParser() if sensor == "bno08x-rvc" else None
         self.bno055 = bno055.ResponseParser() if sensor == "bno055" else None
@@ -274,6 +276,8 @@ class SerialImu(_Health):
         with self._arrived:
             self._error = what
             self._arrived.notify_all()
+        if self.on_fault is not None:
+            self.on_fault(what)
 
     def _run(self) -> None:
         port = self._serial
