@@ -33,11 +33,13 @@ def test_bench_bus_never_beats_the_wire():
         # bytes of one Sync Write and one Sync Read with its replies.
         assert 0 < f["full"] <= f["limit"], name
         assert 0 < f["bare"] <= f["limit"], name
-        # With an IMU read too (its reader in a process, the sensor emulated in another), and
-        # the bare loop it is judged against, beside that emulator.
-        for sensor in ("bno08x-rvc", "bno055"):
-            assert 0 < f[f"full+{sensor}"] <= f["limit"], name
-            assert 0 < f[f"bare beside {sensor}"] <= f["limit"], name
+    # With an IMU read too (its reader in a process, the sensor emulated in another), and the
+    # bare loop it is judged against, beside that emulator: quick, at 4 Mbps fast alone.
+    fastest = figures["4000000/fast"]
+    for sensor in ("bno08x-rvc", "bno055"):
+        assert 0 < fastest[f"full+{sensor}"] <= fastest["limit"]
+        assert 0 < fastest[f"bare beside {sensor}"] <= fastest["limit"]
+    assert not any("+" in key or "beside" in key for key in figures["1000000/plain"])
     assert "full/bare" in out.getvalue() and "+ BNO055" in out.getvalue()
 
 

@@ -279,18 +279,20 @@ def main(quick: bool = False, out: TextIO | None = None) -> dict[str, Any]:
                 # core ~3 % of its time: 100 wake-ups a second, ~0.3 ms each on this VM).
                 beside: dict[str, list[float]] = {s: [] for s in IMU_SENSORS}
                 reading: dict[str, list[float]] = {s: [] for s in IMU_SENSORS}
+                # Quick: the IMU at the fastest setting only, where it matters most.
+                sensors = IMU_SENSORS if not quick or (baud, fast) == (4_000_000, True) else ()
                 targets = itertools.cycle((yaw, 0.0))  # there and back: each run from the last
                 for _ in range(repeats):
                     bares.append(bare_loop(port, baud, fast, cycles))
                     fulls.append(full_loop(port, baud, fast, next(targets), turns)[0])
-                    for sensor in IMU_SENSORS:
+                    for sensor in sensors:
                         with imu_emulator(sensor) as imu_port:
                             beside[sensor].append(bare_loop(port, baud, fast, cycles))
                             imu = (sensor, imu_port)
                             rate = full_loop(port, baud, fast, next(targets), turns, imu)[0]
                             reading[sensor].append(rate)
                 bare, full_rate = max(bares), max(fulls)
-                with_imu = {s: max(reading[s]) / max(beside[s]) for s in IMU_SENSORS}
+                with_imu = {s: f"{max(reading[s]) / max(beside[s]):9.0%}" for s in sensors}
             limit = limit_hz(baud, fast)
             host_ms = (1 / full_rate - 1 / bare) * 1e3
             name = "fast" if fast else "plain"
@@ -298,15 +300,15 @@ def main(quick: bool = False, out: TextIO | None = None) -> dict[str, Any]:
                 "limit": limit,
                 "bare": bare,
                 "full": full_rate,
-                **{f"bare beside {s}": max(beside[s]) for s in IMU_SENSORS},
-                **{f"full+{s}": max(reading[s]) for s in IMU_SENSORS},
+                **{f"bare beside {s}": max(beside[s]) for s in sensors},
+                **{f"full+{s}": max(reading[s]) for s in sensors},
             }
             print(
                 f"  {baud:>9}  {name:5}  {cycle_bytes(fast=fast):>5}  {limit:6.0f} Hz  "
                 f"{bare:6.0f} Hz ({bare / limit:4.0%})  "
                 f"{full_rate:6.0f} Hz ({full_rate / limit:4.0%})  "
-                f"{full_rate / bare:9.0%}  {host_ms:7.3f} ms  {with_imu['bno08x-rvc']:9.0%}  "
-                f"{with_imu['bno055']:9.0%}",
+                f"{full_rate / bare:9.0%}  {host_ms:7.3f} ms  "
+                f"{with_imu.get('bno08x-rvc', '—'):>9}  {with_imu.get('bno055', '—'):>9}",
                 file=out,
             )
     print(
