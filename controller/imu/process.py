@@ -6,13 +6,15 @@ Usage (as :class:`controller.imu.SerialImu`, which it runs inside)::
         reading = imu.latest()            # ImuReading(q, t, index), t on CLOCK_MONOTONIC
         imu.check()                       # ImuError if silent for 100 ms, the port or it gone
 
-Why a process: a reader thread shares the interpreter with the control loop, and each of its
-wake-ups (every frame of a BNO08x at 100 Hz; a BNO055's poll, its reply, its pacing) has to
-take the GIL from the loop and give it back, which on a 4 Mbps bus, where a tick is ~0.5 ms,
-cost the loop 11-14 % of its rate with a BNO08x and up to 28 % with a BNO055
-(``gimbal bench bus``). Here the thread runs in a child, ``python -m controller.imu.process``,
-and the loop's side is one non-blocking ``read()`` of a pipe per call: no lock, no shared
-interpreter, and on a machine with a core to spare for the child, nothing else.
+Why a process: a reader thread shares the interpreter with the control loop. It stamps a frame
+when it gets the interpreter back, late by whatever else holds it (the web view's or a video's
+rendering, a garbage collection), and each of its wake-ups (every frame of a BNO08x at 100 Hz;
+a BNO055's poll, its reply, its pacing) takes the GIL from the loop and gives it back. Here the
+thread runs in a child, ``python -m controller.imu.process``, and the loop's side is one
+``poll()`` of a pipe a tick (~1.3 us) and a read when something came: no lock, no shared
+interpreter. The child takes 4-5 % of a core (this VM, either sensor), on a core of its own
+where there is one. (On this 2-core VM, with the servos' emulator pinned to the other core, it
+shares the loop's, and ``gimbal bench bus`` cannot tell the two designs apart at 4 Mbps.)
 
 The wire between them: the child stamps each frame on arrival with ``time.monotonic``
 (CLOCK_MONOTONIC, one clock for every process of the machine, so its stamps are in the
@@ -20,10 +22,10 @@ parent's clock) and writes it to its stdout as one record: a 2-byte length, a ki
 payload; each record is one ``write()`` of at most ``PIPE_BUF`` bytes, which a pipe delivers
 whole. Kinds: ``O`` the port is open; ``R`` a reading (t, q, index) with the parser's counts;
 ``S`` the counts alone (they change without a frame: garbage, a wrong baud rate); ``C`` a
-BNO055's calibration status byte, when it changes; ``F`` the
-reader's fault (the port gone, no BNO055), ``E`` a whole error message (the port would not
-open). A full pipe (a parent that stopped reading) drops readings, counted, rather than stall
-the child's stamps.
+BNO055's calibration status byte, when it changes; ``F`` the reader's fault (the port gone, no
+BNO055); ``E`` a whole error message (the port would not open). A full pipe (a parent that
+stopped reading) drops readings rather than stall the child's stamps: the parent wants the
+newest one.
 
 Its end: the child stops when its stdin closes, which ``close()`` does and the parent's death
 does too: no orphan keeps the port. It runs in a process group of its own, so a Ctrl-C at the

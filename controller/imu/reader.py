@@ -10,9 +10,9 @@ Usage::
 One thread per sensor, in the caller's process; the caller takes the latest reading (a swap of
 one reference). The thread's stamp is ``clock()`` right after the read that completed the
 frame: a frame waits in the USB adapter and the kernel before that, so ``t`` is late by their
-latency, never early. Each of the thread's wake-ups takes the interpreter (the GIL) from the
-caller, which a control loop on a fast bus feels: a run on hardware reads the IMU in a
-process of its own instead (:class:`controller.imu.process.ImuProcess`, this thread inside);
+latency, never early, but also by however long the caller's thread keeps the interpreter (the
+GIL) from it: a run on hardware reads the IMU in a process of its own instead
+(:class:`controller.imu.process.ImuProcess`, this thread inside);
 this one is for a caller with a clock of its own (the simulation's lockstep,
 :mod:`sim.imu_sim`) or nothing faster to do.
 
