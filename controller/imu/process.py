@@ -228,11 +228,11 @@ class ImuProcess(_Health):
     def _wait(self, done: Callable[[], bool], timeout: float) -> bool:
         deadline = time.monotonic() + timeout
         self._drain()
-        while not done() and self._error is None and self._fd >= 0:
+        while not done() and self._error is None and self._fd >= 0 and self._poller is not None:
             left = deadline - time.monotonic()
             if left <= 0:
                 break
-            select.select([self._fd], [], [], left)
+            self._poller.poll(left * 1000.0)  # [ms]; poll, not select: any fd number will do
             self._drain()
         return done()
 
