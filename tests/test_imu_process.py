@@ -6,13 +6,12 @@ terminal is the parent's to handle, and its own death is a clear fault, not a fr
 from __future__ import annotations
 
 import os
+import re
 import signal
 import subprocess
 import sys
 import time
 from pathlib import Path
-
-import pytest
 
 from controller.errors import ImuError
 from controller.imu.process import ImuProcess
@@ -71,8 +70,17 @@ def test_a_killed_reader_process_is_a_fault_naming_it():
     with ImuEmulator("bno08x-rvc", still) as emu, ImuProcess("bno08x-rvc", emu.port) as imu:
         imu.check()
         os.kill(imu.pid, signal.SIGKILL)
-        with pytest.raises(ImuError, match=r"bno08x-rvc on .*: its reader process ended"):
-            assert wait_until(lambda: imu.check() and False, 2.0)  # check() raises first
+        seen: list[str] = []
+
+        def failed() -> bool:
+            try:
+                imu.check()
+            except ImuError as error:
+                seen.append(str(error))
+            return bool(seen)
+
+        assert wait_until(failed, 2.0), "check() kept passing after its reader was killed"
+        assert re.search(r"bno08x-rvc on \S+: its reader process ended \(exit status -9\)", seen[0])
 
 
 PARENT = """
