@@ -72,15 +72,17 @@ def test_a_killed_reader_process_is_a_fault_naming_it():
         os.kill(imu.pid, signal.SIGKILL)
         seen: list[str] = []
 
-        def failed() -> bool:
+        def named() -> bool:  # a check may first see the silence, until the pipe's end arrives
             try:
                 imu.check()
             except ImuError as error:
                 seen.append(str(error))
-            return bool(seen)
+            return any("reader process ended" in message for message in seen)
 
-        assert wait_until(failed, 2.0), "check() kept passing after its reader was killed"
-        assert re.search(r"bno08x-rvc on \S+: its reader process ended \(exit status -9\)", seen[0])
+        assert wait_until(named, 2.0), f"no check named the reader's end: {seen}"
+        ended = r"bno08x-rvc on \S+: its reader process ended \(exit status -9\)"  # SIGKILL
+        assert re.search(ended, seen[-1]), seen
+        assert all("silent for" in message for message in seen[:-1]), seen
 
 
 PARENT = """
