@@ -44,15 +44,12 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable
-from types import TracebackType
-from typing import Self
 
 from controller.errors import ImuError
 from controller.imu import bno055, rvc
 from controller.imu.reader import (
     BNO055_PERIOD_S,
     FIRST_FRAME_S,
-    SENSORS,
     SILENCE_S,
     ImuReading,
     SerialImu,
@@ -101,20 +98,18 @@ class ImuProcess(_Health):
         first_frame: float = FIRST_FRAME_S,
         poll_period: float = BNO055_PERIOD_S,
     ) -> None:
-        if sensor not in SENSORS:
-            raise ImuError(f"IMU sensor {sensor!r}: expected one of {', '.join(SENSORS)}")
-        self.sensor, self.port = sensor, port
-        self.name = f"{sensor} on {port}"
-        self.baudrate = baudrate or (rvc.BAUDRATE if sensor == "bno08x-rvc" else bno055.BAUDRATE)
-        self.clock = time.monotonic
-        self.silence, self.first_frame = silence, first_frame
-        self.poll_period = poll_period
+        super().__init__(
+            sensor,
+            port,
+            baudrate=baudrate,
+            clock=time.monotonic,  # the child's stamps: CLOCK_MONOTONIC is every process's
+            silence=silence,
+            first_frame=first_frame,
+            poll_period=poll_period,
+        )
         self._stats: Stats = rvc.RvcStats() if sensor == "bno08x-rvc" else bno055.Bno055Stats()
-        self.calibration: int | None = None
-        self._latest: ImuReading | None = None
-        self._frames = 0
-        self._error: str | None = None
-        self._opened = 0.0
+        # The counts a record carries of them (the rest of its slots is padding).
+        self._stat_count = len(dataclasses.fields(self._stats))
         self._open_error: str | None = None
         self._is_open = False
         self._proc: subprocess.Popen[bytes] | None = None
@@ -124,18 +119,6 @@ class ImuProcess(_Health):
         self._poller: select.poll | None = None
 
     # --- the parent's side ---------------------------------------------------------------------
-
-    def __enter__(self) -> Self:
-        self.open()
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
 
     def open(self) -> None:
         """Start the child, wait for its port to open and for the first frame (ImuError if
@@ -285,7 +268,7 @@ class ImuProcess(_Health):
 
     def _set_stats(self, payload: bytes) -> None:
         values = _STATS.unpack_from(payload)
-        self._stats = type(self._stats)(*values[: len(dataclasses.fields(self._stats))])
+        self._stats = type(self._stats)(*values[: self._stat_count])
 
     def _ended(self) -> None:
         proc = self._proc

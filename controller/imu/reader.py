@@ -87,20 +87,55 @@ Stats = rvc.RvcStats | bno055.Bno055Stats
 
 
 class _Health:
-    """What both readers judge alike from their latest reading, fault and parser counts: the
-    health check, the problems worth a user's attention, and what a silence means."""
+    """What both readers share: their settings (see :class:`SerialImu`), their use as a context
+    manager (``open``, ``close``), and what they judge alike from their latest reading, fault
+    and parser counts: the health check, the problems worth a user's attention, and what a
+    silence means."""
 
-    sensor: str
-    name: str
-    baudrate: int
-    silence: float
-    clock: Callable[[], float]
-    _latest: ImuReading | None
-    _error: str | None
-    _opened: float
-    #: A BNO055's CALIB_STAT byte as last read (None: not yet, or a BNO08x, which has none);
-    #: ``bno055.calibration_status`` spells it out.
-    calibration: int | None
+    def __init__(
+        self,
+        sensor: str,
+        port: str,
+        *,
+        baudrate: int | None,
+        clock: Callable[[], float],
+        silence: float,
+        first_frame: float,
+        poll_period: float,
+    ) -> None:
+        if sensor not in SENSORS:
+            raise ImuError(f"IMU sensor {sensor!r}: expected one of {', '.join(SENSORS)}")
+        self.sensor, self.port = sensor, port
+        self.name = f"{sensor} on {port}"
+        self.baudrate = baudrate or (rvc.BAUDRATE if sensor == "bno08x-rvc" else bno055.BAUDRATE)
+        self.clock = clock
+        self.silence, self.first_frame = silence, first_frame
+        self.poll_period = poll_period
+        #: A BNO055's CALIB_STAT byte as last read (None: not yet, or a BNO08x, which has
+        #: none); ``bno055.calibration_status`` spells it out.
+        self.calibration: int | None = None
+        self._latest: ImuReading | None = None
+        self._frames = 0
+        self._error: str | None = None
+        self._opened = 0.0
+
+    def open(self) -> None:  # each reader has its own
+        raise NotImplementedError
+
+    def close(self) -> None:  # each reader has its own
+        raise NotImplementedError
+
+    def __enter__(self) -> Self:
+        self.open()
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
 
     @property
     def stats(self) -> Stats:  # each reader has its own
@@ -164,41 +199,25 @@ class SerialImu(_Health):
         on_reading: Callable[[ImuReading], None] | None = None,
         on_fault: Callable[[str], None] | None = None,
     ) -> None:
-        if sensor not in SENSORS:
-            raise ImuError(f"IMU sensor {sensor!r}: expected one of {', '.join(SENSORS)}")
-        self.sensor, self.port = sensor, port
-        self.name = f"{sensor} on {port}"
-        self.baudrate = baudrate or (rvc.BAUDRATE if sensor == "bno08x-rvc" else bno055.BAUDRATE)
-        self.clock = clock
-        self.silence, self.first_frame = silence, first_frame
-        self.poll_period = poll_period
+        super().__init__(
+            sensor,
+            port,
+            baudrate=baudrate,
+            clock=clock,
+            silence=silence,
+            first_frame=first_frame,
+            poll_period=poll_period,
+        )
         self.on_reading, self.on_fault = on_reading, on_fault
-        self.calibration: int | None = None
         self.rvc = rvc.RvcParser() if sensor == "bno08x-rvc" else None
         self.bno055 = bno055.ResponseParser() if sensor == "bno055" else None
-        self._latest: ImuReading | None = None
-        self._frames = 0
         self._consumed = 0  # bytes read and parsed, their frames taken
-        self._error: str | None = None
         self._stop = threading.Event()
         self._arrived = threading.Condition()
         self._serial: serial.Serial | None = None
         self._thread: threading.Thread | None = None
-        self._opened = 0.0
 
     # --- the caller's side ---------------------------------------------------------------------
-
-    def __enter__(self) -> Self:
-        self.open()
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
 
     def open(self) -> None:
         """Open the port, start the thread, wait for the first frame (ImuError if none within
