@@ -26,6 +26,8 @@ kept and raised by ``check()`` in the caller's thread, as an ``ImuError`` naming
 
 from __future__ import annotations
 
+import os
+import select
 import threading
 import time
 from collections.abc import Callable
@@ -53,6 +55,8 @@ BNO055_REPLY_S = 0.05
 BNO055_ATTEMPTS = 5
 #: A BNO055's calibration status is read every this many quaternion polls (twice a second).
 BNO055_CALIB_EVERY = 50
+#: How often a waiting reader looks whether it is to stop [s].
+_WAKE_S = 0.02
 
 
 @dataclass(frozen=True, slots=True)
@@ -302,19 +306,20 @@ class SerialImu(_Health):
         port = self._serial
         assert port is not None
         try:
+            wire = _Wire(port)
             if self.rvc is not None:
-                self._stream(port, self.rvc)
+                self._stream(wire, self.rvc)
             else:
-                self._poll(port)
+                self._poll(wire)
         except (serial.SerialException, OSError) as error:
             if not self._stop.is_set():
                 self._fail(f"the port is gone ({error}): unplugged, or the sensor lost power?")
         except ImuError as error:
             self._fail(str(error))
 
-    def _stream(self, port: serial.Serial, parser: rvc.RvcParser) -> None:
+    def _stream(self, wire: _Wire, parser: rvc.RvcParser) -> None:
         while not self._stop.is_set():
-            data = port.read(max(1, port.in_waiting))
+            data = wire.read(_WAKE_S)
             if data:
                 for frame in parser.feed(data):
                     self._emit(frame.q, frame.index)
@@ -322,10 +327,10 @@ class SerialImu(_Health):
                     self._consumed += len(data)
                     self._arrived.notify_all()
 
-    def _poll(self, port: serial.Serial) -> None:
+    def _poll(self, wire: _Wire) -> None:
         """BNO055: check the chip, start NDOF fusion, then read the quaternion at 100 Hz."""
         try:
-            chip = self._transact(port, bno055.read_request(bno055.CHIP_ID, 1), 1)
+            chip = self._transact(wire, bno055.read_request(bno055.CHIP_ID, 1), 1)
         except ImuError as error:
             parser = self.bno055
             assert parser is not None
@@ -337,9 +342,9 @@ class SerialImu(_Health):
         if chip is None or chip[0] != bno055.CHIP_ID_VALUE:
             seen = f"{chip[0]:#04x}" if chip else "nothing"
             raise ImuError(f"not a BNO055: its chip id reads {seen}, expected 0xa0")
-        self._transact(port, bno055.write_request(bno055.OPR_MODE, bytes([bno055.CONFIG_MODE])))
+        self._transact(wire, bno055.write_request(bno055.OPR_MODE, bytes([bno055.CONFIG_MODE])))
         time.sleep(bno055.TO_CONFIG_S)
-        self._transact(port, bno055.write_request(bno055.OPR_MODE, bytes([bno055.NDOF_MODE])))
+        self._transact(wire, bno055.write_request(bno055.OPR_MODE, bytes([bno055.NDOF_MODE])))
         time.sleep(bno055.FROM_CONFIG_S)
         index = 0
         next_poll = time.monotonic()
@@ -347,10 +352,10 @@ class SerialImu(_Health):
         calib_request = bno055.read_request(bno055.CALIB_STAT, 1)
         while not self._stop.is_set():
             if index % BNO055_CALIB_EVERY == 0:  # how far its own calibration has come
-                status = self._transact(port, calib_request, 1)
+                status = self._transact(wire, calib_request, 1)
                 if status is not None:
                     self.calibration = status[0]
-            data = self._transact(port, request, 8)
+            data = self._transact(wire, request, 8)
             if data is not None:
                 try:
                     q = bno055.quaternion_from(data)
@@ -366,9 +371,7 @@ class SerialImu(_Health):
             else:
                 next_poll = time.monotonic()  # late: poll now, no burst to catch up
 
-    def _transact(
-        self, port: serial.Serial, request: bytes, length: int | None = None
-    ) -> bytes | None:
+    def _transact(self, wire: _Wire, request: bytes, length: int | None = None) -> bytes | None:
         """Send ``request``, return a read's data (``length`` bytes) or None for a write's
         success; resend on a bus over-run or no reply. ImuError after ``BNO055_ATTEMPTS``."""
         parser = self.bno055
@@ -381,11 +384,10 @@ class SerialImu(_Health):
             if attempt:
                 parser.stats.retries += 1
             parser.clear()
-            port.reset_input_buffer()
-            port.write(request)
+            wire.send(request)  # what is still in the input (a late reply) is dropped first
             deadline = time.monotonic() + BNO055_REPLY_S
-            while time.monotonic() < deadline:
-                replies = parser.feed(port.read(max(1, port.in_waiting)))
+            while (left := deadline - time.monotonic()) > 0:
+                replies = parser.feed(wire.read(min(left, _WAKE_S)))
                 if not replies:
                     continue
                 reply = replies[0]
@@ -402,3 +404,37 @@ class SerialImu(_Health):
             f"a {what} at register {request[2]:#04x} failed {BNO055_ATTEMPTS} times "
             f"({', '.join(seen)})"
         )
+
+
+class _Wire:
+    """A serial port's descriptor, read and written directly: a wake-up per arrival, one read.
+
+    Why not pyserial's ``read()``: a loop reading ``read(max(1, in_waiting))`` wakes for a
+    frame's first byte, reads it, then reads the rest, each time with a ``select()``, an ioctl
+    and a timeout object. A reader woken 100 times a second from a cold cache pays for every
+    line it runs: this way a BNO08x frame costs the reader's process ~95 us of a core instead
+    of ~165 (measured on this VM). pyserial still opens and configures the port."""
+
+    def __init__(self, port: serial.Serial) -> None:
+        self.port = port
+        self.fd = port.fileno()
+        self._poller = select.poll()
+        self._poller.register(self.fd, select.POLLIN)
+
+    def read(self, timeout: float) -> bytes:
+        """What has arrived, waiting up to ``timeout`` [s] for something (b"" if nothing came).
+        SerialException if the port is readable yet gives nothing: it is gone."""
+        if not self._poller.poll(timeout * 1000.0):
+            return b""
+        try:
+            data = os.read(self.fd, 4096)
+        except BlockingIOError:  # pyserial opens it non-blocking; someone else took the bytes
+            return b""
+        if not data:
+            raise serial.SerialException("readable, but it gives no data")
+        return data
+
+    def send(self, request: bytes) -> None:
+        """Drop what is waiting in the input (a late reply to an earlier request), then write."""
+        self.port.reset_input_buffer()
+        self.port.write(request)
