@@ -54,7 +54,7 @@ from controller.dynamixel import control_table
 from controller.errors import GimbalError, ImuError, TrackingError
 from controller.gimbal import Gimbal
 from controller.planner import Segment, Tick, Trajectory
-from controller.runlog import RunLog
+from controller.runlog import IMU_TEXT, PREFORMATTED, RunLog
 
 if TYPE_CHECKING:
     from controller.config import ImuConfig
@@ -75,6 +75,8 @@ __all__ = [
 DEG = 180.0 / math.pi
 #: A reading a backend did not take, in the log (nan).
 _MISSING = (math.nan, math.nan, math.nan)
+#: The IMU's columns before its first frame.
+_NO_IMU_TEXT = IMU_TEXT % ((math.nan,) * len(PREFORMATTED))
 #: How far [rad] the present joints may be from the plan's start (two encoder ticks).
 START_TOLERANCE = 2 * 2 * math.pi / control_table.TICKS_PER_REV
 
@@ -241,8 +243,8 @@ class _Tracker:
         "imu_err",
         "imu_frame",
         "imu_limit",
-        "imu_seen",
         "imu_tail",
+        "imu_text",
         "imu_yaw",
         "latency",
         "limit",
@@ -278,8 +280,8 @@ class _Tracker:
             self.imu_limit = imu.max_error
         # The frame last judged, its payload and its error (see record).
         self.imu_frame: ImuReading | None = None
-        self.imu_seen: scalar.Quat = (1.0, 0.0, 0.0, 0.0)
         self.imu_err = math.nan
+        self.imu_text = _NO_IMU_TEXT
         self.guard = guard
         self.limit = guard.limit
         self.fk_max = 0.0
@@ -358,23 +360,24 @@ class _Tracker:
         if self.imu:
             reading, now = imu if imu is not None else (None, math.nan)
             if reading is None:
-                imu_row: tuple[float, ...] = (math.nan,) * 6
+                age, self.imu_frame, self.imu_text = math.nan, None, _NO_IMU_TEXT
             else:
                 age = now - reading.t
                 if reading is not self.imu_frame:
-                    # A new frame: its payload, and its error against the plan where it was
-                    # measured (its age and the sensor's latency ago), once. A frame stays the
-                    # latest for several ticks (100 Hz against a loop of up to ~2 kHz), and
-                    # evaluating the plan each time cost a 4 Mbps loop ~0.5 % (3.8 us a tick).
+                    # A new frame: its payload, its error against the plan where it was
+                    # measured (its age and the sensor's latency ago), its statistics and its
+                    # log text, once. A frame stays the latest for several ticks (100 Hz against
+                    # a loop of up to ~2 kHz): evaluating the plan each time cost a 4 Mbps loop
+                    # ~0.5 % (3.8 us a tick), formatting its five columns ~1 us a tick.
                     seen = scalar.mul(scalar.mul(self.imu_yaw, reading.q), self.imu_tail)
                     then = self.trajectory.at(max(0.0, t - age - self.latency)).q
-                    self.imu_frame, self.imu_seen = reading, seen
+                    self.imu_frame = reading
                     self.imu_err = math.degrees(scalar.angle(then, seen))
+                    self.imu_text = IMU_TEXT % (*seen, self.imu_err)
+                    self.segments[plan.segment].add_imu(self.imu_err)
                 imu_err = self.imu_err
-                self.segments[plan.segment].add_imu(imu_err)
-                imu_row = (*self.imu_seen, imu_err, age * 1000.0)
             if self.imu_columns:
-                row += imu_row
+                row += (self.imu_text, age * 1000.0)
         if self.log is not None:
             self.log.row(row)
         # Written so that nan (no number read) trips it too.

@@ -54,6 +54,8 @@ from controller.outputs import check_writable, reason, replace_atomically, write
 __all__ = [
     "COLUMNS",
     "EXTRA_COLUMNS",
+    "IMU_TEXT",
+    "PREFORMATTED",
     "RunLog",
     "versions",
 ]
@@ -97,8 +99,22 @@ EXTRA_COLUMNS = {
 }
 
 
+#: Columns that ``row()`` takes as one text, made by ``IMU_TEXT % (w, x, y, z, err_deg)``: the
+#: IMU's payload and error change once a frame (100 Hz) while rows come every tick (up to
+#: ~2 kHz at 4 Mbps), so the loop formats them once a frame (~1 us a tick saved).
+PREFORMATTED = ("imu_w", "imu_x", "imu_y", "imu_z", "imu_err_deg")
+IMU_TEXT = ",".join(["%.12g"] * len(PREFORMATTED))
+
+
 def _row_format(columns: tuple[str, ...]) -> str:
-    return ",".join("%d" if c == "segment" else "%.12g" for c in columns) + "\n"
+    fields = []
+    for c in columns:
+        if c in PREFORMATTED:
+            if c == PREFORMATTED[0]:
+                fields.append("%s")
+        else:
+            fields.append("%d" if c == "segment" else "%.12g")
+    return ",".join(fields) + "\n"
 
 
 def versions() -> dict[str, str]:
@@ -278,8 +294,8 @@ class RunLog:
             with contextlib.suppress(OSError):
                 os.close(fd)
 
-    def row(self, values: tuple[float, ...]) -> None:
-        """One tick, in the order of ``columns``."""
+    def row(self, values: tuple[float | str, ...]) -> None:
+        """One tick, in the order of ``columns`` (the ``PREFORMATTED`` ones as one text)."""
         if self.write_error is not None:
             self.lost += 1
             return

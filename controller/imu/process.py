@@ -10,11 +10,11 @@ Why a process: a reader thread shares the interpreter with the control loop. It 
 when it gets the interpreter back, late by whatever else holds it (the web view's or a video's
 rendering, a garbage collection), and each of its wake-ups (every frame of a BNO08x at 100 Hz;
 a BNO055's poll, its reply, its pacing) takes the GIL from the loop and gives it back. Here the
-thread runs in a child, ``python -m controller.imu.process``, and the loop's side is one
-``poll()`` of a pipe a tick (~1.3 us) and a read when something came: no lock, no shared
-interpreter. The child takes 4-5 % of a core (this VM, either sensor), on a core of its own
-where there is one. (On this 2-core VM, with the servos' emulator pinned to the other core, it
-shares the loop's, and ``gimbal bench bus`` cannot tell the two designs apart at 4 Mbps.)
+thread runs in a child, ``python -m controller.imu.process``, and the loop's side is a look at
+a counter in shared memory a tick (:class:`_News`, ~0.2 us for ``latest()``) and a read of the
+pipe when it moved: no lock, no shared interpreter, no system call on a tick without news. The
+child takes ~1 % of a core for a BNO08x, ~1.5 % for a BNO055 (this VM: ~100 and ~150 us a
+frame, the price of a wake-up from a cold cache), on a core of its own where there is one.
 
 The wire between them: the child stamps each frame on arrival with ``time.monotonic``
 (CLOCK_MONOTONIC, one clock for every process of the machine, so its stamps are in the
@@ -36,12 +36,14 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import mmap
 import os
 import select
 import signal
 import struct
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Callable
 
@@ -80,8 +82,14 @@ def _record(kind: bytes, payload: bytes) -> bytes:
 
 
 def _counts(stats: Stats) -> bytes:
-    values = [getattr(stats, f.name) for f in dataclasses.fields(stats)]
+    names = _FIELDS.get(type(stats))
+    if names is None:
+        names = _FIELDS[type(stats)] = tuple(f.name for f in dataclasses.fields(stats))
+    values = [getattr(stats, name) for name in names]
     return _STATS.pack(*values, *([0] * (_COUNTS - len(values))))
+
+
+_FIELDS: dict[type, tuple[str, ...]] = {}  # a stats class's field names, looked up once
 
 
 class ImuProcess(_Health):
@@ -117,6 +125,8 @@ class ImuProcess(_Health):
         self._buffer = b""
         self._closing = False
         self._poller: select.poll | None = None
+        self._news: _News | None = None
+        self._news_seen = 0
 
     # --- the parent's side ---------------------------------------------------------------------
 
@@ -132,16 +142,18 @@ class ImuProcess(_Health):
             str(self.baudrate),
             repr(self.poll_period),
         ]
+        self._news, self._news_seen = _News.create(), 0
         self._proc = subprocess.Popen(
-            command,
+            [*command, str(self._news.fd)],
             stdin=subprocess.PIPE,
             stdout=subprocess.PIPE,
             process_group=0,  # the terminal's Ctrl-C is the parent's to handle
+            pass_fds=(self._news.fd,),
         )
         assert self._proc.stdout is not None
         self._fd = self._proc.stdout.fileno()
         os.set_blocking(self._fd, False)
-        # poll(0) says "nothing" in ~1 us; a read that fails with EAGAIN takes ~3 (its exception).
+        # For the waits (the ticks look at the news counter instead).
         self._poller = select.poll()
         self._poller.register(self._fd, select.POLLIN)
         try:
@@ -162,6 +174,9 @@ class ImuProcess(_Health):
     def close(self) -> None:
         """Stop the child (its stdin closed: it closes the port and ends), killed if it will not."""
         proc, self._proc = self._proc, None
+        news, self._news = self._news, None
+        if news is not None:
+            news.close()
         if proc is None:
             return
         self._closing = True
@@ -201,7 +216,7 @@ class ImuProcess(_Health):
         try:
             super().check()
         except ImuError:
-            self._drain()
+            self._drain(force=True)  # the child's end comes as the pipe's, with no news
             super().check()
 
     def wait_for(self, count: int, timeout: float) -> bool:
@@ -210,23 +225,28 @@ class ImuProcess(_Health):
 
     def _wait(self, done: Callable[[], bool], timeout: float) -> bool:
         deadline = time.monotonic() + timeout
-        self._drain()
+        self._drain(force=True)
         while not done() and self._error is None and self._fd >= 0 and self._poller is not None:
             left = deadline - time.monotonic()
             if left <= 0:
                 break
             self._poller.poll(left * 1000.0)  # [ms]; poll, not select: any fd number will do
-            self._drain()
+            self._drain(force=True)
         return done()
 
     def _gone(self) -> bool:
         return self._error is not None or self._open_error is not None
 
-    def _drain(self) -> None:
-        """Take every record that has arrived: one non-blocking read when nothing has."""
-        poller = self._poller
-        if self._fd < 0 or self._proc is None or poller is None or not poller.poll(0):
+    def _drain(self, force: bool = False) -> None:
+        """Take every record that has arrived. Unless ``force``d, only when the news counter
+        moved: a tick with nothing new costs one load from memory, no system call."""
+        news = self._news
+        if self._fd < 0 or self._proc is None or news is None:
             return
+        count = news.count()  # before the read: a record written after it moves it again
+        if count == self._news_seen and not force:
+            return
+        self._news_seen = count
         while True:
             try:
                 data = os.read(self._fd, 65536)
@@ -280,14 +300,52 @@ class ImuProcess(_Health):
         self._error = f"its reader process ended (exit status {code}): killed, or out of memory?"
 
 
+class _News:
+    """A counter in memory that both processes map: the child steps it after each record it
+    writes, and the parent reads the pipe only when it has moved. A tick's look is then a load
+    (~0.05 us) instead of a ``poll(0)`` of the pipe (~1 us, a system call: 0.2 % of a 4 Mbps
+    loop's ~0.5 ms tick, every tick, for news that comes at 100 Hz). Records are only ever
+    added, so the count never comes back to a value the parent has seen: two threads of the
+    child stepping it at once may lose a step, never the news. The child's end writes no
+    record: the parent finds it by reading the pipe when the sensor seems silent."""
+
+    def __init__(self, fd: int) -> None:
+        self.fd = fd
+        self._map = mmap.mmap(fd, 8)
+        self._count = memoryview(self._map).cast("Q")
+
+    @classmethod
+    def create(cls) -> _News:
+        """A new counter at 0, in memory of its own (a memfd; elsewhere an unlinked file)."""
+        if hasattr(os, "memfd_create"):
+            fd = os.memfd_create("imu-news")
+        else:
+            with tempfile.TemporaryFile() as file:
+                fd = os.dup(file.fileno())
+        os.ftruncate(fd, 8)
+        return cls(fd)
+
+    def count(self) -> int:
+        return self._count[0]
+
+    def step(self) -> None:
+        self._count[0] = (self._count[0] + 1) & 0xFFFF_FFFF_FFFF_FFFF
+
+    def close(self) -> None:
+        self._count.release()
+        self._map.close()
+        os.close(self.fd)
+
+
 # --- the child -----------------------------------------------------------------------------------
 
 
 class _Sender:
-    """Records to the parent on a non-blocking stdout; a full pipe drops a reading (counted)."""
+    """Records to the parent on a non-blocking stdout, each followed by a step of the news
+    counter; a full pipe drops a reading (counted)."""
 
-    def __init__(self, fd: int) -> None:
-        self.fd, self.dropped = fd, 0
+    def __init__(self, fd: int, news: _News) -> None:
+        self.fd, self.news, self.dropped = fd, news, 0
         os.set_blocking(fd, False)
 
     def send(self, kind: bytes, payload: bytes = b"", *, must: bool = False) -> None:
@@ -298,6 +356,7 @@ class _Sender:
         while True:
             try:
                 os.write(self.fd, record)  # at most PIPE_BUF: whole, or not at all
+                self.news.step()  # after the write: news the parent sees is in the pipe
                 return
             except BlockingIOError:
                 left = deadline - time.monotonic()
@@ -308,10 +367,11 @@ class _Sender:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m controller.imu.process SENSOR PORT BAUDRATE POLL_PERIOD``: the child."""
+    """``python -m controller.imu.process SENSOR PORT BAUDRATE POLL_PERIOD NEWS_FD``: the
+    child (NEWS_FD: the news counter's shared memory, see :class:`_News`)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides when this ends
-    sensor, port, baud, poll = argv if argv is not None else sys.argv[1:]
-    out = _Sender(sys.stdout.fileno())
+    sensor, port, baud, poll, news_fd = argv if argv is not None else sys.argv[1:]
+    out = _Sender(sys.stdout.fileno(), _News(int(news_fd)))
     stdin = sys.stdin.fileno()
     imu: SerialImu | None = None
     sent = b""  # the counts the parent has, from either thread's last record

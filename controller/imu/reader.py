@@ -286,14 +286,17 @@ class SerialImu(_Health):
 
     # --- the thread ----------------------------------------------------------------------------
 
-    def _emit(self, q: scalar.Quat, index: int) -> None:
-        reading = ImuReading(q, self.clock(), index)
+    def _emit(self, readings: list[ImuReading], consumed: int = 0) -> None:
+        """Publish ``readings`` (oldest first) and ``consumed`` more bytes parsed: one lock."""
         with self._arrived:
-            self._latest = reading
-            self._frames += 1
+            if readings:
+                self._latest = readings[-1]
+                self._frames += len(readings)
+            self._consumed += consumed
             self._arrived.notify_all()
         if self.on_reading is not None:
-            self.on_reading(reading)
+            for reading in readings:
+                self.on_reading(reading)
 
     def _fail(self, what: str) -> None:
         with self._arrived:
@@ -318,14 +321,12 @@ class SerialImu(_Health):
             self._fail(str(error))
 
     def _stream(self, wire: _Wire, parser: rvc.RvcParser) -> None:
+        clock = self.clock
         while not self._stop.is_set():
             data = wire.read(_WAKE_S)
             if data:
-                for frame in parser.feed(data):
-                    self._emit(frame.q, frame.index)
-                with self._arrived:
-                    self._consumed += len(data)
-                    self._arrived.notify_all()
+                t = clock()  # right after the read that completed them
+                self._emit([ImuReading(f.q, t, f.index) for f in parser.feed(data)], len(data))
 
     def _poll(self, wire: _Wire) -> None:
         """BNO055: check the chip, start NDOF fusion, then read the quaternion at 100 Hz."""
@@ -363,7 +364,7 @@ class SerialImu(_Health):
                     pass  # fusion not running yet: zeros
                 else:
                     index += 1
-                    self._emit(q, index)
+                    self._emit([ImuReading(q, self.clock(), index)])
             next_poll += self.poll_period
             pause = next_poll - time.monotonic()
             if pause > 0:
