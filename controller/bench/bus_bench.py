@@ -17,8 +17,10 @@ Then, for each IMU (a BNO08x streaming its frames, a BNO055 polled at 100 Hz), e
 process of its own (an IMU is hardware of its own): the bare loop again and the full loop reading
 it as a run reads it, by :class:`controller.imu.process.ImuProcess` (its reader in a process of
 its own too): what reading it costs the loop, as a share of the bare loop (the goal: at least
-90 %). Both run beside the emulator, whose own work (~3 % of the host's core here) a real sensor
-does not ask of the host: the ratio is the reading's cost alone.
+90 %). Both run beside the emulator, whose own work (~1 % of the host's core here) a real sensor
+does not ask of the host: the ratio is the reading's cost, with one part of the emulator's still
+in it (a BNO055's emulator answers only when asked: its answers, ~0.5 % of that core, fall on
+the reading's side).
 
 The emulator runs in a process of its own (as servos are hardware of their own: the host's
 loop gets its core to itself) with ``--wire-timing``: an instruction reaches the servos only
@@ -276,7 +278,7 @@ def main(quick: bool = False, out: TextIO | None = None) -> dict[str, Any]:
                 bares, fulls = [], []
                 # Per sensor: the bare loop and the full loop reading it, both beside its
                 # emulator (a real IMU costs the host nothing; its emulator costs this host's
-                # core ~3 % of its time: 100 wake-ups a second, ~0.3 ms each on this VM).
+                # core ~1 % of its time: 100 wake-ups a second, ~0.1 ms each on this VM).
                 beside: dict[str, list[float]] = {s: [] for s in IMU_SENSORS}
                 reading: dict[str, list[float]] = {s: [] for s in IMU_SENSORS}
                 # Quick: the IMU at the fastest setting only, where it matters most.
