@@ -5,6 +5,7 @@ terminal is the parent's to handle, and its own death is a clear fault, not a fr
 
 from __future__ import annotations
 
+import itertools
 import os
 import re
 import signal
@@ -127,21 +128,20 @@ def test_its_readings_are_stamped_on_the_parents_clock():
 
 
 def test_each_new_reading_reaches_latest_without_a_wait():
-    """A tick only looks at the news counter the child steps after each record: every frame
-    must still show in ``latest()`` alone (no ``wait_for`` or failed ``check`` to read the pipe
-    for it), in order, none skipped by the counter."""
+    """A tick only looks at the news counter the child steps after each record: new frames must
+    still show in ``latest()`` alone (no ``wait_for`` or failed ``check`` to read the pipe for
+    them), each newer than the last."""
     with ImuEmulator("bno08x-rvc", still) as emu, ImuProcess("bno08x-rvc", emu.port) as imu:
         first = imu.latest()
         assert first is not None
-        indexes = [first.index]
+        seen = [first]
         deadline = time.monotonic() + 10.0
-        while len(indexes) < 30 and time.monotonic() < deadline:
+        while len(seen) < 30 and time.monotonic() < deadline:
             reading = imu.latest()
             assert reading is not None
-            if reading.index != indexes[-1]:
-                indexes.append(reading.index)
+            if reading is not seen[-1]:
+                seen.append(reading)
             time.sleep(0.001)
-        assert len(indexes) == 30, f"latest() saw {len(indexes)} frames in 10 s"
-        steps = {(b - a) % 256 for a, b in zip(indexes, indexes[1:], strict=False)}
-        assert min(steps) >= 1  # never back
-        assert imu.stats.missed == 0  # and the child lost none on the way
+        assert len(seen) == 30, f"latest() saw {len(seen)} readings in 10 s"
+        assert all(a.t < b.t for a, b in itertools.pairwise(seen))  # never an older one
+        assert imu.stats.missed == 0  # and the child lost no frame on the way

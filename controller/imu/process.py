@@ -143,13 +143,17 @@ class ImuProcess(_Health):
             repr(self.poll_period),
         ]
         self._news, self._news_seen = _News.create(), 0
-        self._proc = subprocess.Popen(
-            [*command, str(self._news.fd)],
-            stdin=subprocess.PIPE,
-            stdout=subprocess.PIPE,
-            process_group=0,  # the terminal's Ctrl-C is the parent's to handle
-            pass_fds=(self._news.fd,),
-        )
+        try:
+            self._proc = subprocess.Popen(
+                [*command, str(self._news.fd)],
+                stdin=subprocess.PIPE,
+                stdout=subprocess.PIPE,
+                process_group=0,  # the terminal's Ctrl-C is the parent's to handle
+                pass_fds=(self._news.fd,),
+            )
+        except BaseException:
+            self.close()  # the counter's memory too
+            raise
         assert self._proc.stdout is not None
         self._fd = self._proc.stdout.fileno()
         os.set_blocking(self._fd, False)
