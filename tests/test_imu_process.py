@@ -5,6 +5,7 @@ terminal is the parent's to handle, and its own death is a clear fault, not a fr
 
 from __future__ import annotations
 
+import fcntl
 import itertools
 import os
 import re
@@ -13,6 +14,8 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+
+import pytest
 
 from controller.errors import ImuError
 from controller.imu.process import ImuProcess
@@ -145,3 +148,53 @@ def test_each_new_reading_reaches_latest_without_a_wait():
         assert len(seen) == 30, f"latest() saw {len(seen)} readings in 10 s"
         assert all(a.t < b.t for a, b in itertools.pairwise(seen))  # never an older one
         assert imu.stats.missed == 0  # and the child lost no frame on the way
+
+
+def shrink_pipe(imu: ImuProcess) -> None:
+    """The pipe from the child holds 4 KiB instead of 64: a pause fills it in ~0.4-1.4 s."""
+    fcntl.fcntl(imu._fd, fcntl.F_SETPIPE_SZ, 4096)
+
+
+@pytest.mark.parametrize("sensor", ["bno08x-rvc", "bno055"])
+def test_a_pause_longer_than_the_pipe_holds_reads_as_neither_silence_nor_faults(sensor):
+    """A step-through pause stops the loop's reading for as long as a person talks: the child's
+    records fill the pipe, and the later ones are dropped. What the pipe then holds is older
+    than what was dropped: taking it as the newest would stop the run with a silence of the
+    pause's length, and a BNO08x's bytes passed over must not count as frames missed, bad
+    checksums or bytes outside frames. The next reading is fresh."""
+    with ImuEmulator(sensor, still) as emu, ImuProcess(sensor, emu.port) as imu:
+        shrink_pipe(imu)
+        time.sleep(3.0)
+        imu.latest()
+        assert imu._news is not None and imu._news.dropped() > 0  # the pipe did fill
+        imu.check()  # not "silent for 2000 ms"
+
+        def fresh() -> bool:
+            reading = imu.latest()
+            return reading is not None and time.monotonic() - reading.t < 0.05
+
+        assert wait_until(fresh, 2.0)
+        imu.check()
+        assert imu.stats.problems() == "", imu.stats
+
+
+def test_a_sensor_that_fell_silent_during_a_pause_is_still_caught():
+    """The silence clock restarts when the reader takes the newest again, not later: a sensor
+    that stopped during the pause is named within the silence limit of the pause's end."""
+    with ImuEmulator("bno08x-rvc", still) as emu, ImuProcess("bno08x-rvc", emu.port) as imu:
+        shrink_pipe(imu)
+        time.sleep(2.5)
+        emu.go_silent()
+        time.sleep(0.5)
+        imu.latest()
+        seen: list[str] = []
+
+        def named() -> bool:
+            try:
+                imu.check()
+            except ImuError as error:
+                seen.append(str(error))
+            return bool(seen)
+
+        assert wait_until(named, 2.0), "the silent sensor was never named"
+        assert "silent for" in seen[0], seen

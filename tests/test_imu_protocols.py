@@ -186,3 +186,20 @@ def test_a_write_success_and_an_error_status_are_told_apart():
     got = parser.feed(b"\xee\x01\xee\x05")
     assert [r.status for r in got] == [0x01, 0x05]
     assert parser.stats.errors == 1 and parser.stats.overruns == 0
+
+
+def test_a_skip_resumes_mid_frame_without_false_counts():
+    """A reader that fell behind passes over bytes on purpose (``skip``): the stream then
+    resumes inside a frame, and neither that frame's tail nor the jump in the index is a fault;
+    after the next good frame the parser counts as before."""
+    q = (1.0, 0.0, 0.0, 0.0)
+    frames = [rvc_frame(i, q) for i in range(6)]
+    parser = rvc.RvcParser()
+    assert [f.index for f in parser.feed(frames[0] + frames[1][:7])] == [0]
+    parser.skip(50)  # the rest of frame 1, frame 2 and the start of frame 3 not looked at
+    assert [f.index for f in parser.feed(frames[3][-10:] + frames[4])] == [4]
+    stats = parser.stats
+    assert (stats.missed, stats.bad_checksums, stats.skipped_bytes) == (0, 0, 0)
+    assert stats.bytes == 19 + 7 + 50 + 10 + 19
+    assert [f.index for f in parser.feed(b"\x01\x02" + frames[5])] == [5]
+    assert stats.skipped_bytes == 2  # counting again

@@ -1,6 +1,6 @@
 """An IMU read in a process of its own: what a run on hardware uses.
 
-Usage (as :class:`controller.imu.SerialImu`, which it runs inside)::
+Usage (as :class:`controller.imu.SerialImu`)::
 
     with ImuProcess("bno08x-rvc", "/dev/ttyUSB1") as imu:   # starts it, waits for a frame
         reading = imu.latest()            # ImuReading(q, t, index), t on CLOCK_MONOTONIC
@@ -10,22 +10,28 @@ Why a process: a reader thread shares the interpreter with the control loop. It 
 when it gets the interpreter back, late by whatever else holds it (the web view's or a video's
 rendering, a garbage collection), and each of its wake-ups (every frame of a BNO08x at 100 Hz;
 a BNO055's poll, its reply, its pacing) takes the GIL from the loop and gives it back. Here the
-thread runs in a child, ``python -m controller.imu.process``, and the loop's side is a look at
+port is read by a child, ``python -m controller.imu.process``, and the loop's side is a look at
 a counter in shared memory a tick (:class:`_News`, ~0.2 us for ``latest()``) and a read of the
-pipe when it moved: no lock, no shared interpreter, no system call on a tick without news. The
-child takes ~1 % of a core for a BNO08x, ~1.5 % for a BNO055 (this VM: ~100 and ~150 us a
-frame, the price of a wake-up from a cold cache), on a core of its own where there is one.
+pipe when it moved: no lock, no shared interpreter, no system call on a tick without news.
 
-The wire between them: the child stamps each frame on arrival with ``time.monotonic``
-(CLOCK_MONOTONIC, one clock for every process of the machine, so its stamps are in the
-parent's clock) and writes it to its stdout as one record: a 2-byte length, a kind, the
-payload; each record is one ``write()`` of at most ``PIPE_BUF`` bytes, which a pipe delivers
-whole. Kinds: ``O`` the port is open; ``R`` a reading (t, q, index) with the parser's counts;
-``S`` the counts alone (they change without a frame: garbage, a wrong baud rate); ``C`` a
-BNO055's calibration status byte, when it changes; ``F`` the reader's fault (the port gone, no
-BNO055); ``E`` a whole error message (the port would not open). A full pipe (a parent that
-stopped reading) drops readings rather than stall the child's stamps: the parent wants the
-newest one.
+What the child does, by sensor: a BNO08x streams, so the child only stamps each read's bytes
+and forwards them (``_forward``), and this side parses them with the same
+:class:`controller.imu.rvc.RvcParser` the thread uses: a wake-up of the child runs a few lines
+(~35 us of a core a frame on this VM, where every wake-up meets a cold cache; with the parser
+and a thread there it was ~100). A BNO055 is asked, with retries, pacing and its calibration
+status: the child runs :class:`SerialImu`'s thread and forwards its readings (~150 us a poll).
+On a host with a core to spare that core is the child's.
+
+The wire between them: the child stamps on arrival with ``time.monotonic`` (CLOCK_MONOTONIC,
+one clock for every process of the machine, so its stamps are in the parent's clock) and writes
+to its stdout records of a 2-byte length, a kind and the payload; each record is one
+``write()`` of at most ``PIPE_BUF`` bytes, which a pipe delivers whole. Kinds: ``O`` the port is
+open; ``B`` a BNO08x's bytes as read, after their stamp; ``R`` a BNO055 reading (t, q, index)
+with the parser's counts; ``S`` the counts alone (they change without a reading: garbage, a
+wrong baud rate); ``C`` a BNO055's calibration status byte, when it changes; ``F`` the reader's
+fault (the port gone, no BNO055); ``E`` a whole error message (the port would not open). A
+full pipe (a parent that stopped reading) drops records rather than stall the child's stamps:
+the parent wants the newest reading (a BNO08x's lost bytes show as frames missed).
 
 Its end: the child stops when its stdin closes, which ``close()`` does and the parent's death
 does too: no orphan keeps the port. It runs in a process group of its own, so a Ctrl-C at the
@@ -47,6 +53,8 @@ import tempfile
 import time
 from collections.abc import Callable
 
+import serial
+
 from controller.errors import ImuError
 from controller.imu import bno055, rvc
 from controller.imu.reader import (
@@ -57,6 +65,8 @@ from controller.imu.reader import (
     SerialImu,
     Stats,
     _Health,
+    open_port,
+    port_gone,
 )
 
 __all__ = ["STARTUP_S", "ImuProcess", "main"]
@@ -73,6 +83,9 @@ COUNTS_S = 0.1
 
 _HEADER = struct.Struct("<HB")  # payload length, kind
 _READING = struct.Struct("<5dq")  # t, w, x, y, z, index
+_STAMP = struct.Struct("<d")  # t, before a BNO08x's bytes
+#: A BNO08x's bytes per record at most: a record is one write of at most PIPE_BUF (4096).
+_CHUNK = 4096 - _HEADER.size - _STAMP.size
 _COUNTS = 8  # the parser's counts, padded: RvcStats has 5, Bno055Stats 6
 _STATS = struct.Struct(f"<{_COUNTS}q")
 
@@ -115,7 +128,9 @@ class ImuProcess(_Health):
             first_frame=first_frame,
             poll_period=poll_period,
         )
-        self._stats: Stats = rvc.RvcStats() if sensor == "bno08x-rvc" else bno055.Bno055Stats()
+        # A BNO08x's bytes come raw and are parsed here; a BNO055's readings come parsed.
+        self._rvc = rvc.RvcParser() if sensor == "bno08x-rvc" else None
+        self._stats: Stats = self._rvc.stats if self._rvc is not None else bno055.Bno055Stats()
         # The counts a record carries of them (the rest of its slots is padding).
         self._stat_count = len(dataclasses.fields(self._stats))
         self._open_error: str | None = None
@@ -126,7 +141,7 @@ class ImuProcess(_Health):
         self._closing = False
         self._poller: select.poll | None = None
         self._news: _News | None = None
-        self._news_seen = 0
+        self._news_seen = self._dropped_seen = 0
 
     # --- the parent's side ---------------------------------------------------------------------
 
@@ -142,7 +157,7 @@ class ImuProcess(_Health):
             str(self.baudrate),
             repr(self.poll_period),
         ]
-        self._news, self._news_seen = _News.create(), 0
+        self._news, self._news_seen, self._dropped_seen = _News.create(), 0, 0
         try:
             self._proc = subprocess.Popen(
                 [*command, str(self._news.fd)],
@@ -207,8 +222,9 @@ class ImuProcess(_Health):
 
     @property
     def stats(self) -> Stats:
-        """The child's parser's counts, as of its last record."""
-        return self._stats
+        """The parser's counts: a BNO08x's as of the bytes taken, a BNO055's as of the child's
+        last record."""
+        return self._rvc.stats if self._rvc is not None else self._stats
 
     def latest(self) -> ImuReading | None:
         self._drain()
@@ -247,10 +263,17 @@ class ImuProcess(_Health):
         news = self._news
         if self._fd < 0 or self._proc is None or news is None:
             return
-        count = news.count()  # before the read: a record written after it moves it again
-        if count == self._news_seen and not force:
+        # Both before the read: a record written (or dropped) after it moves them again.
+        count, dropped = news.count(), news.dropped()
+        if count == self._news_seen and dropped == self._dropped_seen and not force:
             return
         self._news_seen = count
+        # The child dropped records since the last look (this side stopped reading for longer
+        # than the pipe holds: a long pause): everything in the pipe now is older than what was
+        # dropped. A BNO08x's bytes are passed over rather than parsed (tens of ms for a full
+        # pipe), and a silence is judged from now: the next record is at most a frame away.
+        behind = dropped != self._dropped_seen
+        self._dropped_seen = dropped
         while True:
             try:
                 data = os.read(self._fd, 65536)
@@ -269,12 +292,23 @@ class ImuProcess(_Health):
             end = at + _HEADER.size + length
             if end > len(buffer):
                 break
-            self._take(kind, buffer[at + _HEADER.size : end])
+            if behind and kind == ord("B") and self._rvc is not None:
+                self._rvc.skip(length - _STAMP.size)
+            else:
+                self._take(kind, buffer[at + _HEADER.size : end])
             at = end
         self._buffer = buffer[at:]
+        if behind:
+            self._resumed = self.clock()
 
     def _take(self, kind: int, payload: bytes) -> None:
-        if kind == ord("R"):
+        if kind == ord("B") and self._rvc is not None:
+            (t,) = _STAMP.unpack_from(payload)
+            frames = self._rvc.feed(payload[_STAMP.size :])
+            if frames:
+                self._latest = ImuReading(frames[-1].q, t, frames[-1].index)
+                self._frames += len(frames)
+        elif kind == ord("R"):
             t, w, x, y, z, index = _READING.unpack_from(payload)
             self._latest = ImuReading((w, x, y, z), t, index)
             self._frames += 1
@@ -305,18 +339,19 @@ class ImuProcess(_Health):
 
 
 class _News:
-    """A counter in memory that both processes map: the child steps it after each record it
-    writes, and the parent reads the pipe only when it has moved. A tick's look is then a load
-    (~0.05 us) instead of a ``poll(0)`` of the pipe (~1 us, a system call: 0.2 % of a 4 Mbps
-    loop's ~0.5 ms tick, every tick, for news that comes at 100 Hz). Records are only ever
-    added, so the count never comes back to a value the parent has seen: two threads of the
-    child stepping it at once may lose a step, never the news. The child's end writes no
-    record: the parent finds it by reading the pipe when the sensor seems silent."""
+    """Two counters in memory that both processes map: the records the child has written and
+    those a full pipe did not take. The parent reads the pipe only when one has moved: a tick's
+    look is a load (~0.05 us) instead of a ``poll(0)`` of the pipe (~1 us, a system call: 0.2 %
+    of a 4 Mbps loop's ~0.5 ms tick, every tick, for news that comes at 100 Hz); the second
+    tells it that what the pipe holds is stale. Counts only ever grow, so neither comes back to
+    a value the parent has seen: two threads of the child stepping one at once may lose a
+    step, never the news. The child's end writes no record: the parent finds it by reading the
+    pipe when the sensor seems silent."""
 
     def __init__(self, fd: int) -> None:
         self.fd = fd
-        self._map = mmap.mmap(fd, 8)
-        self._count = memoryview(self._map).cast("Q")
+        self._map = mmap.mmap(fd, 16)
+        self._count = memoryview(self._map).cast("Q")  # [0] records written, [1] dropped
 
     @classmethod
     def create(cls) -> _News:
@@ -326,14 +361,19 @@ class _News:
         else:
             with tempfile.TemporaryFile() as file:
                 fd = os.dup(file.fileno())
-        os.ftruncate(fd, 8)
+        os.ftruncate(fd, 16)
         return cls(fd)
 
     def count(self) -> int:
         return self._count[0]
 
-    def step(self) -> None:
-        self._count[0] = (self._count[0] + 1) & 0xFFFF_FFFF_FFFF_FFFF
+    def dropped(self) -> int:
+        return self._count[1]
+
+    def step(self, dropped: bool = False) -> None:
+        """One more record written (``dropped``: one the full pipe did not take)."""
+        i = 1 if dropped else 0
+        self._count[i] = (self._count[i] + 1) & 0xFFFF_FFFF_FFFF_FFFF
 
     def close(self) -> None:
         self._count.release()
@@ -352,21 +392,22 @@ class _Sender:
         self.fd, self.news, self.dropped = fd, news, 0
         os.set_blocking(fd, False)
 
-    def send(self, kind: bytes, payload: bytes = b"", *, must: bool = False) -> None:
-        """One record; ``must``: news the parent needs (open, a fault), so wait up to
-        ``STOP_S`` for room in the pipe. BrokenPipeError if the parent is gone."""
+    def send(self, kind: bytes, payload: bytes = b"", *, must: bool = False) -> bool:
+        """One record, True if the pipe took it; ``must``: news the parent needs (open, a
+        fault), so wait up to ``STOP_S`` for room. BrokenPipeError if the parent is gone."""
         record = _record(kind, payload)
         deadline = time.monotonic() + STOP_S
         while True:
             try:
                 os.write(self.fd, record)  # at most PIPE_BUF: whole, or not at all
                 self.news.step()  # after the write: news the parent sees is in the pipe
-                return
+                return True
             except BlockingIOError:
                 left = deadline - time.monotonic()
                 if not must or left <= 0:
                     self.dropped += 1
-                    return
+                    self.news.step(dropped=True)  # what the parent reads next is stale
+                    return False
                 select.select([], [self.fd], [], left)
 
 
@@ -377,6 +418,11 @@ def main(argv: list[str] | None = None) -> int:
     sensor, port, baud, poll, news_fd = argv if argv is not None else sys.argv[1:]
     out = _Sender(sys.stdout.fileno(), _News(int(news_fd)))
     stdin = sys.stdin.fileno()
+    if sensor == "bno08x-rvc":
+        try:
+            return _forward(f"{sensor} on {port}", port, int(baud), out, stdin)
+        except BrokenPipeError:
+            return 0  # the parent is gone: nobody to tell
     imu: SerialImu | None = None
     sent = b""  # the counts the parent has, from either thread's last record
     calibration: int | None = None  # the BNO055's status the parent has
@@ -384,11 +430,12 @@ def main(argv: list[str] | None = None) -> int:
     def forward(reading: ImuReading) -> None:  # in the reader's thread, on each frame
         nonlocal sent, calibration
         assert imu is not None
-        if imu.calibration != calibration:  # before the reading it was read with
-            calibration = imu.calibration
-            out.send(b"C", bytes((calibration,)) if calibration is not None else b"")
-        sent = _counts(imu.stats)
-        out.send(b"R", _READING.pack(reading.t, *reading.q, reading.index) + sent)
+        now = imu.calibration  # sent before the reading it was read with; again if dropped
+        if now != calibration and out.send(b"C", bytes((now,)) if now is not None else b""):
+            calibration = now
+        counts = _counts(imu.stats)
+        if out.send(b"R", _READING.pack(reading.t, *reading.q, reading.index) + counts):
+            sent = counts
 
     def fault(what: str) -> None:  # in the reader's thread, as it ends
         with contextlib.suppress(BrokenPipeError):
@@ -416,14 +463,51 @@ def main(argv: list[str] | None = None) -> int:
                 if readable and not os.read(stdin, 4096):
                     return 0  # stdin closed: the parent is done, or gone
                 counts = _counts(imu.stats)
-                if counts != sent:  # bytes without a frame: the parent's diagnosis needs them
+                if counts != sent and out.send(b"S", counts):  # for the parent's diagnosis
                     sent = counts
-                    out.send(b"S", counts)
             return 1  # the fault went to the parent as it happened
         finally:
             imu.close()
     except BrokenPipeError:
         return 0  # the parent is gone: nobody to tell
+
+
+def _forward(name: str, port: str, baudrate: int, out: _Sender, stdin: int) -> int:
+    """A BNO08x streams: its bytes go to the parent as they come, each read stamped, and the
+    parent parses them (the same :class:`rvc.RvcParser`, in a process whose cache is warm). A
+    wake-up here then runs a few lines: ~35 us of a core a frame, against ~100 us with the
+    parser and the reader thread here (this VM, where each wake-up meets a cold cache)."""
+    try:
+        serial_port = open_port(name, port, baudrate)
+    except ImuError as error:
+        out.send(b"E", str(error).encode(), must=True)
+        return 1
+    try:
+        out.send(b"O", must=True)
+        fd, stamp = serial_port.fileno(), _STAMP.pack
+        poller = select.poll()
+        poller.register(fd, select.POLLIN)
+        poller.register(stdin, select.POLLIN)
+        while True:
+            for ready, _ in poller.poll():
+                if ready == stdin:
+                    if not os.read(stdin, 4096):
+                        return 0  # stdin closed: the parent is done, or gone
+                    continue
+                try:
+                    data = os.read(fd, _CHUNK)
+                except BlockingIOError:  # the port is non-blocking (pyserial's)
+                    continue
+                except OSError as error:
+                    out.send(b"F", port_gone(error).encode(), must=True)
+                    return 1
+                if not data:  # readable yet nothing to read: pyserial's sign of a vanished port
+                    gone = port_gone(serial.SerialException("readable, but it gives no data"))
+                    out.send(b"F", gone.encode(), must=True)
+                    return 1
+                out.send(b"B", stamp(time.monotonic()) + data)  # right after the read
+    finally:
+        serial_port.close()
 
 
 if __name__ == "__main__":

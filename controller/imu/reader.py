@@ -26,6 +26,7 @@ kept and raised by ``check()`` in the caller's thread, as an ``ImuError`` naming
 
 from __future__ import annotations
 
+import math
 import os
 import select
 import threading
@@ -41,7 +42,16 @@ from controller import scalar
 from controller.errors import ImuError
 from controller.imu import bno055, rvc
 
-__all__ = ["SENSORS", "SILENCE_S", "ImuReading", "ImuSensor", "SerialImu"]
+__all__ = [
+    "SENSORS",
+    "SILENCE_S",
+    "ImuReading",
+    "ImuSensor",
+    "SerialImu",
+    "Wire",
+    "open_port",
+    "port_gone",
+]
 
 SENSORS = ("bno08x-rvc", "bno055")
 #: A sensor that sends nothing for this long stops a run [s] (it streams at 100 Hz).
@@ -122,6 +132,9 @@ class _Health:
         self._frames = 0
         self._error: str | None = None
         self._opened = 0.0
+        # When a reader that fell behind took the newest again (ImuProcess): a silence is
+        # judged from then, not from the last reading it could take before.
+        self._resumed = -math.inf
 
     def open(self) -> None:  # each reader has its own
         raise NotImplementedError
@@ -150,7 +163,9 @@ class _Health:
         if self._error is not None:
             raise ImuError(f"IMU {self.name}: {self._error}")
         reading = self._latest
-        since = self.clock() - (reading.t if reading is not None else self._opened)
+        since = self.clock() - max(
+            reading.t if reading is not None else self._opened, self._resumed
+        )
         if since > self.silence:
             raise ImuError(f"IMU {self.name}: {self._silent_for(since)}")
 
@@ -226,10 +241,7 @@ class SerialImu(_Health):
     def open(self) -> None:
         """Open the port, start the thread, wait for the first frame (ImuError if none within
         ``first_frame`` seconds; 0: do not wait, for a caller that sends the first itself)."""
-        try:
-            self._serial = serial.Serial(self.port, self.baudrate, timeout=0.02)
-        except (serial.SerialException, OSError, ValueError) as error:
-            raise ImuError(f"IMU {self.name}: cannot open the port: {error}") from None
+        self._serial = open_port(self.name, self.port, self.baudrate)
         self._opened = self.clock()
         self._thread = threading.Thread(target=self._run, name=f"imu {self.port}", daemon=True)
         self._thread.start()
@@ -309,18 +321,18 @@ class SerialImu(_Health):
         port = self._serial
         assert port is not None
         try:
-            wire = _Wire(port)
+            wire = Wire(port)
             if self.rvc is not None:
                 self._stream(wire, self.rvc)
             else:
                 self._poll(wire)
         except (serial.SerialException, OSError) as error:
             if not self._stop.is_set():
-                self._fail(f"the port is gone ({error}): unplugged, or the sensor lost power?")
+                self._fail(port_gone(error))
         except ImuError as error:
             self._fail(str(error))
 
-    def _stream(self, wire: _Wire, parser: rvc.RvcParser) -> None:
+    def _stream(self, wire: Wire, parser: rvc.RvcParser) -> None:
         clock = self.clock
         while not self._stop.is_set():
             data = wire.read(_WAKE_S)
@@ -328,7 +340,7 @@ class SerialImu(_Health):
                 t = clock()  # right after the read that completed them
                 self._emit([ImuReading(f.q, t, f.index) for f in parser.feed(data)], len(data))
 
-    def _poll(self, wire: _Wire) -> None:
+    def _poll(self, wire: Wire) -> None:
         """BNO055: check the chip, start NDOF fusion, then read the quaternion at 100 Hz."""
         try:
             chip = self._transact(wire, bno055.read_request(bno055.CHIP_ID, 1), 1)
@@ -372,7 +384,7 @@ class SerialImu(_Health):
             else:
                 next_poll = time.monotonic()  # late: poll now, no burst to catch up
 
-    def _transact(self, wire: _Wire, request: bytes, length: int | None = None) -> bytes | None:
+    def _transact(self, wire: Wire, request: bytes, length: int | None = None) -> bytes | None:
         """Send ``request``, return a read's data (``length`` bytes) or None for a write's
         success; resend on a bus over-run or no reply. ImuError after ``BNO055_ATTEMPTS``."""
         parser = self.bno055
@@ -407,7 +419,20 @@ class SerialImu(_Health):
         )
 
 
-class _Wire:
+def open_port(name: str, port: str, baudrate: int) -> serial.Serial:
+    """``port`` opened and set to ``baudrate``, 8N1 (pyserial); ImuError naming ``name``."""
+    try:
+        return serial.Serial(port, baudrate, timeout=0.02)
+    except (serial.SerialException, OSError, ValueError) as error:
+        raise ImuError(f"IMU {name}: cannot open the port: {error}") from None
+
+
+def port_gone(error: BaseException) -> str:
+    """What a read that failed on an open port means, for the fault's message."""
+    return f"the port is gone ({error}): unplugged, or the sensor lost power?"
+
+
+class Wire:
     """A serial port's descriptor, read and written directly: a wake-up per arrival, one read.
 
     Why not pyserial's ``read()``: a loop reading ``read(max(1, in_waiting))`` wakes for a

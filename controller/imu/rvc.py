@@ -84,12 +84,24 @@ class RvcParser:
     stats: RvcStats = field(default_factory=RvcStats)
     _buffer: bytearray = field(default_factory=bytearray)
     _last_index: int | None = None
+    _resuming: bool = False  # after skip(): mid-frame until the next good frame
+
+    def skip(self, count: int) -> None:
+        """``count`` bytes of the stream passed over on purpose (a reader that fell behind and
+        takes the newest): they count in ``bytes``, the frame being assembled is dropped, and
+        what comes before the next good frame (the rest of a cut frame) is neither skipped
+        bytes nor a bad checksum, nor is the jump in the index frames missed."""
+        self.stats.bytes += count
+        self._buffer.clear()
+        self._last_index = None
+        self._resuming = True
 
     def feed(self, data: bytes) -> list[RvcFrame]:
         """The frames completed by ``data``, in order (bytes of a partial frame are kept)."""
         buf = self._buffer
         buf += data
-        self.stats.bytes += len(data)
+        stats = self.stats
+        stats.bytes += len(data)
         frames: list[RvcFrame] = []
         start = 0
         while True:
@@ -97,18 +109,22 @@ class RvcParser:
             if at < 0:
                 # Keep a trailing 0xAA: it may be the first half of the next header.
                 keep = 1 if len(buf) > start and buf[-1] == 0xAA else 0
-                self.stats.skipped_bytes += len(buf) - start - keep
+                if not self._resuming:
+                    stats.skipped_bytes += len(buf) - start - keep
                 start = len(buf) - keep
                 break
-            self.stats.skipped_bytes += at - start
+            if not self._resuming:
+                stats.skipped_bytes += at - start
             if len(buf) - at < FRAME_LEN:
                 start = at
                 break
             if sum(buf[at + 2 : at + FRAME_LEN - 1]) & 0xFF != buf[at + FRAME_LEN - 1]:
-                self.stats.bad_checksums += 1
-                self.stats.skipped_bytes += 1
+                if not self._resuming:
+                    stats.bad_checksums += 1
+                    stats.skipped_bytes += 1
                 start = at + 1
                 continue
+            self._resuming = False
             frames.append(self._frame(buf, at))
             start = at + FRAME_LEN
         del buf[:start]
