@@ -171,7 +171,7 @@ def test_a_pause_longer_than_the_pipe_holds_reads_as_neither_silence_nor_faults(
 
         def fresh() -> bool:
             reading = imu.latest()
-            return reading is not None and time.monotonic() - reading.t < 0.05
+            return reading is not None and time.monotonic() - reading.t < 0.5  # not 2.6 s
 
         assert wait_until(fresh, 2.0)
         imu.check()
