@@ -68,7 +68,12 @@ class JointState:
 @runtime_checkable
 class Backend(Protocol):
     """A three-joint gimbal the control loop can drive. Implementations: ``sim.mujoco_backend``
-    (MuJoCo model) and ``controller.dynamixel.backend`` (Dynamixel bus)."""
+    (MuJoCo model) and ``controller.dynamixel.backend`` (Dynamixel bus).
+
+    One method is optional, looked up by the loop: ``prepare_goal(position)``, called with the
+    tick's goal before ``read()``, so that a backend whose reading takes a while (the bus's
+    replies on the wire) can ready the goal's command meanwhile; ``write_goal`` of that same
+    tuple follows the reading."""
 
     #: Short name for logs and messages ("sim", "dynamixel").
     name: str

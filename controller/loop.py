@@ -434,6 +434,8 @@ def execute(
     ticks = math.ceil(total / period) + 1
     lead0, lead1, lead2 = lead
     sensor, imu_config = imu if imu is not None else (None, None)
+    # A backend that can get a goal's command ready before the reading it follows (the bus).
+    prepare: Callable[[Joints], None] | None = getattr(backend, "prepare_goal", None)
     tracker = _Tracker(trajectory, gimbal, log, period, state, tracking, imu_config)
     status = "ok"
     k = 0
@@ -461,6 +463,8 @@ def execute(
                         pause(segment)
             (j0, j1, j2), (v0, v1, v2) = ahead.joints, ahead.joint_velocity
             goal = (j0 + lead0 * v0, j1 + lead1 * v1, j2 + lead2 * v2)
+            if prepare is not None:
+                prepare(goal)  # while the reading is on its way
             state = backend.read()
             seen = (sensor.latest(), sensor.clock()) if sensor is not None else None
             taken = (t, state, now, goal, seen)  # before the write: a failed write logs it too

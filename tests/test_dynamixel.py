@@ -349,6 +349,43 @@ def test_a_goal_far_from_the_trusted_position_is_refused_and_not_sent(tmp_path):
             b.write_goal((hiccup + 0.2 * v, start[1], start[2]))
 
 
+def test_a_prepared_goal_is_checked_against_the_reading_that_follows_it(tmp_path):
+    """The loop readies its goal before the tick's reading arrives (``prepare_goal``): the
+    reading that follows still decides. A far goal prepared is refused and not sent; a
+    different goal written after a prepared one is the one sent; a bad one is refused by the
+    write, as without preparing."""
+    from controller.errors import UnsafeGoalError
+    from tests.dxl_helpers import RecordingEmulator
+
+    cfg = load_config(GIMBAL_TOML)
+    with RecordingEmulator() as emu, DynamixelBackend(cfg, 0.01, port=emu.port) as b:
+        b.enable_torque()
+        start = b.read().position
+        sent = len(emu.events("goal", 1))
+        far = (math.radians(-300), start[1], start[2])
+        b.prepare_goal(far)
+        b.read()
+        with pytest.raises(UnsafeGoalError, match="nothing was sent"):
+            b.write_goal(far)
+        emu.settle()
+        assert len(emu.events("goal", 1)) == sent
+        step = 0.005 * cfg.joints[0].max_velocity
+        prepared, written = (start[0] + step, *start[1:]), (start[0] - step, *start[1:])
+        b.prepare_goal(prepared)
+        b.read()
+        b.write_goal(written)
+        emu.settle()
+        goals = emu.events("goal", 1)
+        assert len(goals) == sent + 1
+        b.write_goal(prepared)  # the same as prepared, but no longer prepared: framed anew
+        emu.settle()
+        assert len(emu.events("goal", 1)) == sent + 2
+        assert goals[-1].value < emu.events("goal", 1)[-1].value  # -step, then +step
+        b.prepare_goal((math.nan, 0.0, 0.0))  # left for the write to refuse
+        with pytest.raises(ValueError, match="finite"):
+            b.write_goal((math.nan, 0.0, 0.0))
+
+
 # --- a real gimbal -----------------------------------------------------------------------------
 
 

@@ -303,6 +303,8 @@ class DynamixelBackend:
         self._now = 0.0
         self._deadline: float | None = None
         self._goal: dict[int, int] = {}
+        # prepare_goal's (position, id -> ticks, framed Sync Write), until write_goal takes it
+        self._prepared: tuple[Joints, dict[int, int], bytes] | None = None
         self._goal_t = time.monotonic()  # when the last goal was written (or torque came on)
         self._tick_map: tuple[tuple[int, int, float, float, int, int, int], ...] = ()
         self._remap()
@@ -701,26 +703,48 @@ class DynamixelBackend:
         # The loop owns time: a reading belongs to the tick it is taken in (as in the sim).
         return JointState(self._now, (seen[0][2], seen[1][2], seen[2][2]))
 
-    def write_goal(self, position: Joints, velocity: Joints | None = None) -> None:
-        """Goal Position of the three servos in one Sync Write. ``velocity`` is not sent: with
-        Profile Velocity 0 and the factory feed-forward gains 0 the servo uses none. A goal
-        farther from the last trusted position than a planned one can be is refused
-        (:class:`UnsafeGoalError`) and nothing is sent."""
+    def prepare_goal(self, position: Joints) -> None:
+        """Get ``position``'s Sync Write ready for :meth:`write_goal` (the loop calls this with
+        the goal it will write while the tick's replies are on the wire): the goal's ticks and
+        its framed packet depend on nothing a reading brings, so a ``write_goal`` of the same
+        tuple then only checks it against the new reading and sends it (~15 us less between
+        a reading and its goal, 3 % of a 4 Mbps tick). A goal that is not three finite
+        numbers is left for :meth:`write_goal` to refuse."""
+        try:
+            goal = self._goal_ticks(position)
+        except ValueError:
+            self._prepared = None
+            return
+        self._prepared = (position, goal, self.bus.sync_write_packet(*_GOAL_POSITION, goal))
+
+    def _goal_ticks(self, position: Joints) -> dict[int, int]:
+        """id -> Goal Position [servo ticks] of ``position`` [rad], within the position limits."""
         a0, a1, a2 = _joint_values(position, "position")
-        if velocity is not None:
-            _joint_values(velocity, "velocity")
-        trusted, bound, holding, turns = self._trusted, self._goal_bound, self._holding, self._turns
-        now = time.monotonic()
-        since_goal = now - self._goal_t
         goal = {}
         for (i, sign, _, offset, centre, lo, hi), a in zip(
             self._tick_map, (a0, a1, a2), strict=True
         ):
             tick = round(centre + sign * (a + offset) * _TICKS_PER_RAD)
-            if tick < lo:
-                tick = lo
-            elif tick > hi:
-                tick = hi
+            goal[i] = lo if tick < lo else hi if tick > hi else tick
+        return goal
+
+    def write_goal(self, position: Joints, velocity: Joints | None = None) -> None:
+        """Goal Position of the three servos in one Sync Write. ``velocity`` is not sent: with
+        Profile Velocity 0 and the factory feed-forward gains 0 the servo uses none. A goal
+        farther from the last trusted position than a planned one can be is refused
+        (:class:`UnsafeGoalError`) and nothing is sent. The same ``position`` object as the
+        last :meth:`prepare_goal`'s is sent as prepared then."""
+        prepared, self._prepared = self._prepared, None
+        if prepared is not None and prepared[0] is position:
+            _, goal, packet = prepared
+        else:
+            goal, packet = self._goal_ticks(position), None
+        if velocity is not None:
+            _joint_values(velocity, "velocity")
+        trusted, bound, holding, turns = self._trusted, self._goal_bound, self._holding, self._turns
+        now = time.monotonic()
+        since_goal = now - self._goal_t
+        for i, tick in goal.items():
             if i in holding and i in trusted:  # limp, a goal moves nothing
                 # The plan moves on in real time: a late tick (a host hiccup) puts its goal
                 # farther ahead, by the time since the last goal or reading, not by more.
@@ -730,8 +754,7 @@ class DynamixelBackend:
                 true = tick + turns[i]
                 if not -allowed <= true - near <= allowed:
                     self._refuse_goal(i, true, near, allowed)
-            goal[i] = tick
-        self.bus.sync_write(*_GOAL_POSITION, goal, "Goal Position")
+        self.bus.sync_write(*_GOAL_POSITION, goal, "Goal Position", packet)
         self._goal = goal
         self._goal_t = now
 

@@ -416,6 +416,10 @@ class Bus:
                 if len(self._kept) >= 16:  # a few reads are repeated; anything else is rare
                     self._kept.clear()
                 self._kept[key] = packet
+        self._send_packet(port, dxl_id, packet, flush)
+
+    def _send_packet(self, port: PortLike, dxl_id: int, packet: bytes, flush: bool) -> None:
+        """A framed instruction packet to ``dxl_id`` on the wire (see :meth:`_send`)."""
         # The replies cannot come before the instruction has crossed the line.
         self._sent_ms = len(packet) * self._byte_ms
         self._sent_at = time.monotonic()
@@ -871,18 +875,23 @@ class Bus:
             values[i] = block if raw else int.from_bytes(block, "little", signed=True)
         return values, alert
 
-    def sync_write(self, address: int, size: int, values: Mapping[int, int], what: str) -> None:
-        """One Sync Write (no reply) of ``size`` bytes at ``address``: id -> value."""
-        params = bytearray(_le(address, 2) + _le(size, 2))
-        mask = (1 << (8 * size)) - 1
-        for i, v in values.items():
-            params.append(i)
-            params += (v & mask).to_bytes(size, "little")
+    def sync_write(
+        self,
+        address: int,
+        size: int,
+        values: Mapping[int, int],
+        what: str,
+        packet: bytes | None = None,
+    ) -> None:
+        """One Sync Write (no reply) of ``size`` bytes at ``address``: id -> value. ``packet``:
+        the same, framed ahead by :meth:`sync_write_packet` (then ``values`` are not looked at)."""
+        if packet is None:
+            packet = self.sync_write_packet(address, size, values)
         port = self._enter()
         try:
             if self._inflight is not None:
                 self._settle(port)
-            self._send(port, _BROADCAST, _SYNC_WRITE, bytes(params), flush=False)
+            self._send_packet(port, _BROADCAST, packet, flush=False)
         except _AttemptError as failed:
             raise CommunicationError(
                 f"Sync Write of {what} on {self.where} failed: "
@@ -892,6 +901,18 @@ class Bus:
             raise self._vanished(f"a Sync Write of {what}", err) from None
         finally:
             self._leave()
+
+    @staticmethod
+    def sync_write_packet(address: int, size: int, values: Mapping[int, int]) -> bytes:
+        """The framed Sync Write :meth:`sync_write` sends: a caller that knows its next write
+        before it may send it (the control tick's goal, while the tick's replies are on the
+        wire) frames it then, and the write that follows the reading only sends it."""
+        params = bytearray(_le(address, 2) + _le(size, 2))
+        mask = (1 << (8 * size)) - 1
+        for i, v in values.items():
+            params.append(i)
+            params += (v & mask).to_bytes(size, "little")
+        return frame(_BROADCAST, bytes((_SYNC_WRITE,)) + bytes(params))
 
 
 def _refused(
