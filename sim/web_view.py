@@ -76,7 +76,8 @@ except ImportError as _exc:  # the CLI prints this one line instead of a traceba
 PACE_SLACK_S = 0.25
 #: At most this many states per second of wall time go to the browsers (the viewer's own rate).
 SEND_HZ = 60.0
-#: Default spectator limit: a classroom (the viewer's own default is 8, its cap 32).
+#: Default spectator limit: a classroom (the viewer's own default is 8 before mujoco 4.2 and 32
+#: from 4.2, its cap 32).
 SPECTATORS = 30
 #: Where the label floats: above the gimbal, in world coordinates [m].
 LABEL_POS = (0.0, 0.0, 0.52)
