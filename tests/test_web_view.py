@@ -8,6 +8,7 @@ The network checks only ever connect to this machine's own addresses. The end-to
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import ipaddress
 import itertools
 import json
@@ -245,6 +246,22 @@ def test_web_view_spectators_beyond_the_viewer_cap_are_refused(gimbal) -> None:
         WebView(gimbal.model, gimbal.data, spectators=33).__enter__()
 
 
+def test_web_view_silences_the_viewers_url_banner(gimbal, capfd) -> None:
+    """The viewer's own banner names localhost (refused when the view listens on one network
+    address only) and "Ctrl+C to quit": not printed; the view announces the true URL. The
+    banner function is the viewer's own again once the view has started."""
+    from mujoco.studio import web_viewer
+
+    banner = web_viewer._print_url_banner
+    lines: list[str] = []
+    with WebView(gimbal.model, gimbal.data, realtime=False, announce=lines.append) as view:
+        assert web_viewer._print_url_banner is banner
+        assert lines == [f"classroom view: {view.url} (this machine only)"]
+    out, err = capfd.readouterr()
+    for text in ("MuJoCo Web Viewer running", "Local:", "Remote:", "Ctrl+C to quit"):
+        assert text not in out + err, out + err
+
+
 def test_web_view_frame_paces_to_real_time(gimbal) -> None:
     g = load_gimbal(("XL430-W250",) * 3)
     with WebView(g.model, g.data) as view:
@@ -475,6 +492,26 @@ def test_web_bind_refuses_a_viewer_that_binds_by_itself(gimbal, monkeypatch) -> 
     monkeypatch.setattr(web_bind, "START_TIMEOUT", 1.0)
     config = viewer_protocol.ViewerConfig(gfx="web", open_browser=False)
     with pytest.raises(ConfigError, match=r"did not call web_server\.bind_public_socket"):
+        web_bind.launch_bound(config, "127.0.0.1", 0, 30)
+    assert listening_addresses(os.getpid()) == []
+
+
+def test_web_bind_refuses_a_server_without_our_spectator_limit(gimbal, monkeypatch) -> None:
+    """mujoco >= 4.2 hands ViewerConfig.max_spectators to its server: one that keeps another
+    limit (here: its own default) is stopped, and nothing is left listening."""
+    from mujoco.studio import viewer_protocol
+    from mujoco.studio.web import web_server
+
+    if "max_spectators" not in {f.name for f in dataclasses.fields(viewer_protocol.ViewerConfig)}:
+        pytest.skip("this mujoco has no ViewerConfig.max_spectators (< 4.2): nothing to check")
+    init = web_server.WebServer.__init__
+
+    def own_limit(self, *args, max_spectators=0, **kwargs) -> None:  # type: ignore[no-untyped-def]
+        init(self, *args, **kwargs)  # the server's default limit, not the one it was given
+
+    monkeypatch.setattr(web_server.WebServer, "__init__", own_limit)
+    config = viewer_protocol.ViewerConfig(gfx="web", open_browser=False)
+    with pytest.raises(ConfigError, match=r"did not take ViewerConfig\.max_spectators"):
         web_bind.launch_bound(config, "127.0.0.1", 0, 30)
     assert listening_addresses(os.getpid()) == []
 
