@@ -627,14 +627,19 @@ def test_web_view_end_to_end_in_headless_chromium(tmp_path: Path) -> None:
     assert any("gimbal run: interrupted" in line for line in lines), lines
     shots = [_image(p) for p in report["shots"]]
     assert all(shot.shape[1] == 1280 for shot in shots)
+
     # On a loaded machine the software-rendered page may still be starting at the first
-    # screenshot (black, or the bare model with no state yet: both seen), or reconnect for a
-    # moment: the checks ask for two consecutive screenshots of the page at work, among five.
-    pairs = [(a, b) for a, b in itertools.pairwise(shots) if _overlay_rows(a) and _overlay_rows(b)]
-    assert pairs, f"no two consecutive screenshots with the overlay: {report['timings']}"
+    # screenshot (black, or the bare model with no state yet: both seen; from mujoco 4.2 the
+    # overlay is up while the scene is still black, "Parsing model..."), or reconnect for a
+    # moment: the checks ask for two consecutive screenshots of the page at work, among five:
+    # each with the overlay and a scene (not blank: many distinct colours).
+    def at_work(shot: np.ndarray) -> bool:
+        scene = shot.std() > 10 and len(np.unique(shot.reshape(-1, 3), axis=0)) > 200
+        return bool(_overlay_rows(shot)) and scene
+
+    pairs = [(a, b) for a, b in itertools.pairwise(shots) if at_work(a) and at_work(b)]
+    assert pairs, f"no two consecutive screenshots of the page at work: {report['timings']}"
     first, second = pairs[0]
-    for shot in (first, second):  # not blank: a scene with many distinct colours
-        assert shot.std() > 10 and len(np.unique(shot.reshape(-1, 3), axis=0)) > 200
     moved = np.abs(first - second).max(axis=2) > 30
     assert moved.mean() > 0.002, f"the screenshots barely differ ({moved.mean():.4%} of pixels)"
     # The overlay (top-left panel): its numbers changed between the shots, while the sky
