@@ -17,7 +17,7 @@ pipe when it moved: no lock, no shared interpreter, no system call on a tick wit
 What the child does, by sensor: a BNO08x streams, so the child only stamps each read's bytes
 and forwards them (``_forward``), and this side parses them with the same
 :class:`controller.imu.rvc.RvcParser` the thread uses: a wake-up of the child runs a few lines
-(~35 us of a core a frame on this VM, where every wake-up meets a cold cache; with the parser
+(~60 us of a core a frame on this VM, where every wake-up meets a cold cache; with the parser
 and a thread there it was ~100). A BNO055 is asked, with retries, pacing and its calibration
 status: the child runs :class:`SerialImu`'s thread and forwards its readings (~150 us a poll).
 On a host with a core to spare that core is the child's.
@@ -31,7 +31,8 @@ with the parser's counts; ``S`` the counts alone (they change without a reading:
 wrong baud rate); ``C`` a BNO055's calibration status byte, when it changes; ``F`` the reader's
 fault (the port gone, no BNO055); ``E`` a whole error message (the port would not open). A
 full pipe (a parent that stopped reading) drops records rather than stall the child's stamps:
-the parent wants the newest reading (a BNO08x's lost bytes show as frames missed).
+the parent wants the newest reading. The child counts what it dropped (:class:`_News`), and
+the parent then passes over what the pipe held, stale by then (see ``_drain``).
 
 Its end: the child stops when its stdin closes, which ``close()`` does and the parent's death
 does too: no orphan keeps the port. It runs in a process group of its own, so a Ctrl-C at the
@@ -64,6 +65,7 @@ from controller.imu.reader import (
     ImuReading,
     SerialImu,
     Stats,
+    Wire,
     _Health,
     open_port,
     port_gone,
@@ -224,7 +226,7 @@ class ImuProcess(_Health):
     def stats(self) -> Stats:
         """The parser's counts: a BNO08x's as of the bytes taken, a BNO055's as of the child's
         last record."""
-        return self._rvc.stats if self._rvc is not None else self._stats
+        return self._stats
 
     def latest(self) -> ImuReading | None:
         self._drain()
@@ -386,10 +388,10 @@ class _News:
 
 class _Sender:
     """Records to the parent on a non-blocking stdout, each followed by a step of the news
-    counter; a full pipe drops a reading (counted)."""
+    counter; a record a full pipe does not take is dropped, and counted there."""
 
     def __init__(self, fd: int, news: _News) -> None:
-        self.fd, self.news, self.dropped = fd, news, 0
+        self.fd, self.news = fd, news
         os.set_blocking(fd, False)
 
     def send(self, kind: bytes, payload: bytes = b"", *, must: bool = False) -> bool:
@@ -405,7 +407,6 @@ class _Sender:
             except BlockingIOError:
                 left = deadline - time.monotonic()
                 if not must or left <= 0:
-                    self.dropped += 1
                     self.news.step(dropped=True)  # what the parent reads next is stale
                     return False
                 select.select([], [self.fd], [], left)
@@ -475,7 +476,7 @@ def main(argv: list[str] | None = None) -> int:
 def _forward(name: str, port: str, baudrate: int, out: _Sender, stdin: int) -> int:
     """A BNO08x streams: its bytes go to the parent as they come, each read stamped, and the
     parent parses them (the same :class:`rvc.RvcParser`, in a process whose cache is warm). A
-    wake-up here then runs a few lines: ~35 us of a core a frame, against ~100 us with the
+    wake-up here then runs a few lines: ~60 us of a core a frame, against ~100 us with the
     parser and the reader thread here (this VM, where each wake-up meets a cold cache)."""
     try:
         serial_port = open_port(name, port, baudrate)
@@ -484,9 +485,9 @@ def _forward(name: str, port: str, baudrate: int, out: _Sender, stdin: int) -> i
         return 1
     try:
         out.send(b"O", must=True)
-        fd, stamp = serial_port.fileno(), _STAMP.pack
-        poller = select.poll()
-        poller.register(fd, select.POLLIN)
+        wire, stamp = Wire(serial_port), _STAMP.pack
+        poller = select.poll()  # the port and the parent's end, together
+        poller.register(wire.fd, select.POLLIN)
         poller.register(stdin, select.POLLIN)
         while True:
             for ready, _ in poller.poll():
@@ -495,17 +496,12 @@ def _forward(name: str, port: str, baudrate: int, out: _Sender, stdin: int) -> i
                         return 0  # stdin closed: the parent is done, or gone
                     continue
                 try:
-                    data = os.read(fd, _CHUNK)
-                except BlockingIOError:  # the port is non-blocking (pyserial's)
-                    continue
-                except OSError as error:
+                    data = wire.take(_CHUNK)
+                except (serial.SerialException, OSError) as error:
                     out.send(b"F", port_gone(error).encode(), must=True)
                     return 1
-                if not data:  # readable yet nothing to read: pyserial's sign of a vanished port
-                    gone = port_gone(serial.SerialException("readable, but it gives no data"))
-                    out.send(b"F", gone.encode(), must=True)
-                    return 1
-                out.send(b"B", stamp(time.monotonic()) + data)  # right after the read
+                if data:
+                    out.send(b"B", stamp(time.monotonic()) + data)  # right after the read
     finally:
         serial_port.close()
 

@@ -438,7 +438,7 @@ class Wire:
     Why not pyserial's ``read()``: a loop reading ``read(max(1, in_waiting))`` wakes for a
     frame's first byte, reads it, then reads the rest, each time with a ``select()``, an ioctl
     and a timeout object. A reader woken 100 times a second from a cold cache pays for every
-    line it runs: this way a BNO08x frame costs the reader's process ~95 us of a core instead
+    line it runs: this way a BNO08x frame costs the reader's thread ~100 us of a core instead
     of ~165 (measured on this VM). pyserial still opens and configures the port."""
 
     def __init__(self, port: serial.Serial) -> None:
@@ -452,8 +452,13 @@ class Wire:
         SerialException if the port is readable yet gives nothing: it is gone."""
         if not self._poller.poll(timeout * 1000.0):
             return b""
+        return self.take()
+
+    def take(self, size: int = 4096) -> bytes:
+        """What has arrived, at most ``size`` bytes, once the port was seen readable (b"" if
+        it was not after all). SerialException if it is readable yet gives nothing: gone."""
         try:
-            data = os.read(self.fd, 4096)
+            data = os.read(self.fd, size)
         except BlockingIOError:  # pyserial opens it non-blocking; someone else took the bytes
             return b""
         if not data:
