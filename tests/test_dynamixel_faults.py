@@ -172,6 +172,57 @@ def test_a_stalled_host_is_caught_by_the_watchdog_check(emu, tmp_path):
 
 
 @pytest.mark.watchdog
+def test_a_stall_while_the_replies_are_on_their_way_is_caught_before_the_next_goal(emu, tmp_path):
+    """The Sync Read goes out at a tick's end and its replies are taken at the next tick's
+    start, the loop's work (log rows, the plan's sample, a viewer's frame) in between. A stall
+    there (a garbage collection, a log write the disk holds up) ends with replies that look
+    fresh, yet the servos heard nothing for its length and stopped. The goal after it is not
+    sent: the watchdog is read first, and the run stops naming the silence."""
+    from controller.config import load_config
+    from controller.dynamixel.backend import DynamixelBackend
+    from controller.errors import CommunicationError
+    from controller.loop import TrackingGuard, execute
+    from controller.planner import plan
+    from controller.runlog import RunLog
+    from controller.tour import load_tour
+
+    cfg = load_config(GIMBAL_TOML)
+    stalled: list[float] = []
+    ticks = [0]
+
+    def stall(state: object) -> None:  # after each tick, its Sync Read on the wire
+        ticks[0] += 1
+        if ticks[0] == 40:
+            stalled.append(time.monotonic())
+            time.sleep(0.3)
+            stalled.append(time.monotonic())
+
+    log = tmp_path / "run.csv"
+    with DynamixelBackend(cfg, 0.01, port=emu.port) as backend:
+        traj = plan(
+            load_tour(short_tour(tmp_path)),
+            cfg.motion_limits(),
+            cfg.gimbal(),
+            start_joints=backend.read().position,
+        )
+        with RunLog(log, {}) as run_log, pytest.raises(CommunicationError) as caught:
+            execute(
+                traj,
+                backend,
+                cfg.gimbal(),
+                run_log,
+                tracking=TrackingGuard.from_config(cfg),
+                on_tick=stall,
+            )
+    message = str(caught.value)
+    assert "the Bus Watchdog tripped: this host sent nothing for" in message, message
+    silent_ms = float(re.search(r"sent nothing for (\d+) ms", message).group(1))
+    assert 300 <= silent_ms < 1000
+    # Tripped while the host slept, the servos refuse goals: none but the hold went to them.
+    _check_stop(emu, log, stalled[0])
+
+
+@pytest.mark.watchdog
 def test_a_slow_loop_does_not_trip_the_watchdog(emu, tmp_path):
     """At 5 Hz the host is silent 200 ms between ticks: the watchdog is armed at 2.5 periods
     (500 ms) instead of the 100 ms default, so a healthy slow run is not mistaken for a stall."""

@@ -640,6 +640,7 @@ class DynamixelBackend:
             self._holding.add(j.id)
             self.bus.write(j.id, j.spec, "Torque_Enable", 1, j.label)
         self._deadline = self._goal_t = time.monotonic()
+        self.bus.longest_silence = 0.0  # the watchdog runs from here: gaps before do not count
 
     def disable_torque(self) -> None:
         """Torque off on every servo (each write checked)."""
@@ -754,6 +755,11 @@ class DynamixelBackend:
                 true = tick + turns[i]
                 if not -allowed <= true - near <= allowed:
                     self._refuse_goal(i, true, near, allowed)
+        # The host stalled since the tick's read went out (the loop's work overlaps its
+        # replies): tripped servos would refuse this goal without a word (a Sync Write has no
+        # reply), and the run would go on against servos that stopped.
+        if now - self.bus.last_traffic >= 0.8 * self._watchdog_s:
+            self._check_watchdog()
         self.bus.sync_write(*_GOAL_POSITION, goal, "Goal Position", packet)
         self._goal = goal
         self._goal_t = now
@@ -931,9 +937,13 @@ class DynamixelBackend:
         the run cannot go on."""
         if not self._armed:
             return
-        silence = time.monotonic() - self.bus.last_traffic
+        bus = self.bus
+        # The gap now, or a longer one between two instructions since the last look: a stall
+        # after the tick's Sync Read went out ends with its replies taken as if fresh.
+        silence = max(time.monotonic() - bus.last_traffic, bus.longest_silence)
         if silence < 0.8 * self._watchdog_s and not force:
             return
+        bus.longest_silence = 0.0
         for j in self.joints:
             value, _ = self.bus.read(j.id, j.spec, "Bus_Watchdog", j.label)
             if value == ct.WATCHDOG_TRIPPED:

@@ -233,7 +233,13 @@ class Bus:
         #: When the instruction of the last Sync Read that succeeded went out (monotonic) [s]:
         #: its servos sampled their state after that, however late the replies were taken.
         self.requested_at = 0.0
-        self.last_traffic = time.monotonic()  # when an instruction last went out [s]
+        #: When an instruction last went out (monotonic) [s]: what feeds the servos' watchdog.
+        self.last_traffic = time.monotonic()
+        #: The longest time between two instructions since the backend last asked [s]: a host
+        #: that stalls after an instruction went out (a garbage collection, a log write held by
+        #: the disk, the machine paused) feeds nothing meanwhile, however fresh the reply it
+        #: then takes; the backend resets it when it checks the watchdog.
+        self.longest_silence = 0.0
         # Signal deferral (see the module docstring).
         self._depth = 0  # transactions of the main thread in progress
         self._main = threading.main_thread().ident
@@ -354,7 +360,6 @@ class Bus:
         return self._port
 
     def _leave(self) -> None:
-        self.last_traffic = time.monotonic()
         self.lock.release()
         if threading.get_ident() == self._main:
             self._depth -= 1
@@ -422,7 +427,11 @@ class Bus:
         """A framed instruction packet to ``dxl_id`` on the wire (see :meth:`_send`)."""
         # The replies cannot come before the instruction has crossed the line.
         self._sent_ms = len(packet) * self._byte_ms
-        self._sent_at = time.monotonic()
+        self._sent_at = now = time.monotonic()
+        # The gap this instruction ends: the servos heard nothing from this host meanwhile.
+        if now - self.last_traffic > self.longest_silence:
+            self.longest_silence = now - self.last_traffic
+        self.last_traffic = now
         if flush:
             port.clearPort()
         written = port.writePort(packet)
