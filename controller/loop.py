@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import gc
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -449,6 +450,12 @@ def execute(
     taken: tuple[float, JointState, Tick, Joints, tuple[ImuReading | None, float] | None] | None
     taken = None
     announced = -1  # the last move segment ``pause`` was called for
+    # Collections during the run scan only what the run makes. Python's full collection
+    # walks every object of the process: 50-80 ms in a test session's heap here, more in a
+    # notebook's, a stall the servos' 100 ms watchdog need not survive. Frozen, the objects
+    # there before the run are left alone; the run's own garbage is young and quick to free.
+    frozen_before = gc.get_freeze_count() > 0  # a caller's freeze (before a fork) stays
+    gc.freeze()
     try:
         for k in range(ticks):
             t = k * period
@@ -498,6 +505,9 @@ def execute(
                     tracker.record(*taken)
             log.finish("fault", at=t, ticks=k, error=str(error), **_why(error))
         raise
+    finally:
+        if not frozen_before:
+            gc.unfreeze()
     result = _result(status, k + 1, t, trajectory, tracker.segments, tracker.fk_max, backend)
     if sensor is not None:
         result = dataclasses.replace(

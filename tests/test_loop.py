@@ -94,3 +94,39 @@ def test_the_run_table_cuts_long_names_visibly_and_explains_its_columns():
     assert len(label) == 44 and label.endswith("…")
     note = summary_note(result)
     assert "|cos θ₂|" in note and "up to 9°/s" in note  # 0.088° a tick at 100 Hz
+
+
+@pytest.mark.parametrize("frozen_by_caller", [False, True], ids=["plain", "caller-froze"])
+def test_a_run_freezes_the_heap_it_meets_and_leaves_it_as_it_was(frozen_by_caller):
+    """A full collection during the run walks only what the run made: what was there before
+    is frozen for the run (a stall of a big heap's collection trips the servos' watchdog),
+    then thawed, unless the caller had frozen it itself (gc.freeze before a fork)."""
+    import gc
+
+    cfg = load_config()
+    gimbal = cfg.gimbal()
+    seen: list[int] = []
+    if frozen_by_caller:
+        gc.freeze()
+    try:
+        frozen_at_start = gc.get_freeze_count()
+        before = [[i] for i in range(1000)]  # objects the collector tracks, made since
+        with MujocoBackend(period=0.01) as backend:
+            trajectory = plan(
+                loads_tour(TOUR, "<test>"),
+                cfg.motion_limits(),
+                gimbal,
+                start_joints=backend.read().position,
+            )
+            execute(
+                trajectory,
+                backend,
+                gimbal,
+                settle=0.0,
+                on_tick=lambda s: seen.append(gc.get_freeze_count()),
+            )
+        assert seen and min(seen) > frozen_at_start + len(before)  # and the trajectory's
+        after = gc.get_freeze_count()
+        assert after > 0 if frozen_by_caller else after == 0
+    finally:
+        gc.unfreeze()
