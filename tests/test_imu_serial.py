@@ -9,17 +9,21 @@ quaternion functions), and against what the emulator records it sent.
 
 from __future__ import annotations
 
+import contextlib
 import math
+import os
 import threading
 import time
 
 import numpy as np
 import pytest
+import serial
 from scipy.spatial.transform import Rotation
 
 from controller.errors import ImuError
 from controller.imu import SerialImu
 from controller.imu.process import ImuProcess
+from controller.imu.reader import Wire
 from sim.imu_emulator import ImuEffects, ImuEmulator, OrientationHistory
 from tests.helpers import from_scipy, geodesic_angle
 
@@ -225,3 +229,45 @@ def test_the_emulators_history_interpolates_between_samples():
     for t in (0.0, 0.003, 0.0125, 0.05, 0.0899):
         assert math.degrees(geodesic_angle(history.at(t), turn(t))) < 1e-9
     assert history.at(-1.0) == turn(0.0) and history.at(5.0) == turn(0.09)
+
+
+def _filled_pty() -> tuple[int, serial.Serial, Wire]:
+    """A pty whose far end reads nothing: its slave's output queue is filled to the brim."""
+    master, slave = os.openpty()
+    port = serial.Serial(os.ttyname(slave), 115_200, timeout=0.02)
+    os.close(slave)
+    wire = Wire(port)
+    with contextlib.suppress(BlockingIOError):
+        while True:
+            os.write(wire.fd, b"\x00" * 256)
+    return master, port, wire
+
+
+def test_a_request_into_a_full_output_queue_goes_out_whole_once_there_is_room():
+    master, port, wire = _filled_pty()
+    try:
+        drained = bytearray()
+
+        def drain() -> None:  # the far end reads again, a little later
+            time.sleep(0.01)
+            while bytes(drained[-4:]) != bytes((0xAA, 0x01, 0x20, 0x08)):
+                drained.extend(os.read(master, 65536))
+
+        reader = threading.Thread(target=drain)
+        reader.start()
+        wire.send(bytes((0xAA, 0x01, 0x20, 0x08)))  # blocked until the far end reads
+        reader.join(timeout=5)
+        assert not reader.is_alive() and drained.endswith(bytes((0xAA, 0x01, 0x20, 0x08)))
+    finally:
+        port.close()
+        os.close(master)
+
+
+def test_a_port_that_never_takes_the_request_is_a_serial_fault_not_a_hang():
+    master, port, wire = _filled_pty()
+    try:
+        with pytest.raises(serial.SerialException, match="takes no bytes"):
+            wire.send(bytes((0xAA, 0x01, 0x20, 0x08)))
+    finally:
+        port.close()
+        os.close(master)

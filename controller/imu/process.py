@@ -19,7 +19,8 @@ and forwards them (``_forward``), and this side parses them with the same
 :class:`controller.imu.rvc.RvcParser` the thread uses: a wake-up of the child runs a few lines
 (~60 us of a core a frame on this VM, where every wake-up meets a cold cache; with the parser
 and a thread there it was ~100). A BNO055 is asked, with retries, pacing and its calibration
-status: the child runs :class:`SerialImu`'s thread and forwards its readings (~150 us a poll).
+status: the child runs :class:`SerialImu`'s start-up and polls in its one thread (``_ask``) and
+forwards the readings (~150 us of a core a poll, two wake-ups: the request's, the reply's).
 On a host with a core to spare that core is the child's.
 
 The wire between them: the child stamps on arrival with ``time.monotonic`` (CLOCK_MONOTONIC,
@@ -78,10 +79,6 @@ __all__ = ["STARTUP_S", "ImuProcess", "main"]
 STARTUP_S = 15.0
 #: How long ``close()`` waits for the child to stop before it is killed [s].
 STOP_S = 2.0
-#: How often the child looks at its parser's counts when no frame brings them [s]: they matter
-#: when bytes come that make no frame (a wrong baud rate), for the parent's diagnosis. Seldom:
-#: each wake-up of an idle process costs a core ~0.3 ms on a virtual machine (measured here).
-COUNTS_S = 0.1
 
 _HEADER = struct.Struct("<HB")  # payload length, kind
 _READING = struct.Struct("<5dq")  # t, w, x, y, z, index
@@ -424,51 +421,8 @@ def main(argv: list[str] | None = None) -> int:
             return _forward(f"{sensor} on {port}", port, int(baud), out, stdin)
         except BrokenPipeError:
             return 0  # the parent is gone: nobody to tell
-    imu: SerialImu | None = None
-    sent = b""  # the counts the parent has, from either thread's last record
-    calibration: int | None = None  # the BNO055's status the parent has
-
-    def forward(reading: ImuReading) -> None:  # in the reader's thread, on each frame
-        nonlocal sent, calibration
-        assert imu is not None
-        now = imu.calibration  # sent before the reading it was read with; again if dropped
-        if now != calibration and out.send(b"C", bytes((now,)) if now is not None else b""):
-            calibration = now
-        counts = _counts(imu.stats)
-        if out.send(b"R", _READING.pack(reading.t, *reading.q, reading.index) + counts):
-            sent = counts
-
-    def fault(what: str) -> None:  # in the reader's thread, as it ends
-        with contextlib.suppress(BrokenPipeError):
-            out.send(b"F", what.encode(), must=True)
-
-    imu = SerialImu(
-        sensor,
-        port,
-        baudrate=int(baud),
-        first_frame=0,
-        poll_period=float(poll),
-        on_reading=forward,
-        on_fault=fault,
-    )
     try:
-        try:
-            imu.open()
-        except ImuError as error:
-            out.send(b"E", str(error).encode(), must=True)
-            return 1
-        try:
-            out.send(b"O", must=True)
-            while imu.fault is None:
-                readable, _, _ = select.select([stdin], [], [], COUNTS_S)
-                if readable and not os.read(stdin, 4096):
-                    return 0  # stdin closed: the parent is done, or gone
-                counts = _counts(imu.stats)
-                if counts != sent and out.send(b"S", counts):  # for the parent's diagnosis
-                    sent = counts
-            return 1  # the fault went to the parent as it happened
-        finally:
-            imu.close()
+        return _ask(sensor, port, int(baud), float(poll), out, stdin)
     except BrokenPipeError:
         return 0  # the parent is gone: nobody to tell
 
@@ -502,6 +456,57 @@ def _forward(name: str, port: str, baudrate: int, out: _Sender, stdin: int) -> i
                     return 1
                 if data:
                     out.send(b"B", stamp(time.monotonic()) + data)  # right after the read
+    finally:
+        serial_port.close()
+
+
+def _ask(sensor: str, port: str, baudrate: int, period: float, out: _Sender, stdin: int) -> int:
+    """A BNO055 is asked: :class:`SerialImu`'s own start-up and poll (its retries and counts),
+    driven here in one thread, the pacing's wait on the parent's end as well. Each poll's two
+    wake-ups (the request's time, the reply) then run its lines and a record's, no more: no
+    reader thread, event or lock between (~25 % less of a core a poll than with them)."""
+    imu = SerialImu(sensor, port, baudrate=baudrate, first_frame=0, poll_period=period)
+    try:
+        serial_port = open_port(imu.name, port, baudrate)
+    except ImuError as error:
+        out.send(b"E", str(error).encode(), must=True)
+        return 1
+    try:
+        out.send(b"O", must=True)
+        wire = Wire(serial_port)
+        parent = select.poll()
+        parent.register(stdin, select.POLLIN)
+        stats, pack, send, clock = imu.stats, _READING.pack, out.send, time.monotonic
+        sent = b""  # the counts the parent has
+        calibration: int | None = None  # the status byte the parent has
+        try:
+            imu.start_fusion(wire)
+            next_poll = clock()
+            while True:
+                reading = imu.poll_once(wire)
+                counts = _counts(stats)
+                now = imu.calibration  # before the reading it was read with; again if dropped
+                if now != calibration and send(b"C", bytes((now,)) if now is not None else b""):
+                    calibration = now
+                if reading is not None:
+                    if send(b"R", pack(reading.t, *reading.q, reading.index) + counts):
+                        sent = counts
+                elif counts != sent and send(b"S", counts):  # for the parent's diagnosis
+                    sent = counts
+                next_poll += period
+                pause = next_poll - clock()
+                if pause <= 0:
+                    next_poll = clock()  # late: poll now, no burst to catch up
+                    pause = 0.0
+                if parent.poll(pause * 1000.0) and not os.read(stdin, 4096):
+                    return 0  # stdin closed: the parent is done, or gone
+        except BrokenPipeError:
+            raise  # the parent's end, not the port's
+        except (serial.SerialException, OSError) as error:
+            out.send(b"F", port_gone(error).encode(), must=True)
+        except ImuError as error:
+            out.send(b"F", str(error).encode(), must=True)
+        return 1
     finally:
         serial_port.close()
 

@@ -29,6 +29,7 @@ from __future__ import annotations
 import math
 import os
 import select
+import termios
 import threading
 import time
 from collections.abc import Callable
@@ -67,6 +68,8 @@ BNO055_ATTEMPTS = 5
 BNO055_CALIB_EVERY = 50
 #: How often a waiting reader looks whether it is to stop [s].
 _WAKE_S = 0.02
+_QUATERNION_REQUEST = bno055.read_request(bno055.QUATERNION, 8)
+_CALIB_REQUEST = bno055.read_request(bno055.CALIB_STAT, 1)
 
 
 @dataclass(frozen=True, slots=True)
@@ -231,6 +234,7 @@ class SerialImu(_Health):
         self.rvc = rvc.RvcParser() if sensor == "bno08x-rvc" else None
         self.bno055 = bno055.ResponseParser() if sensor == "bno055" else None
         self._consumed = 0  # bytes read and parsed, their frames taken
+        self._polls = self._index = 0  # a BNO055's polls since its fusion started, readings
         self._stop = threading.Event()
         self._arrived = threading.Condition()
         self._serial: serial.Serial | None = None
@@ -342,6 +346,22 @@ class SerialImu(_Health):
 
     def _poll(self, wire: Wire) -> None:
         """BNO055: check the chip, start NDOF fusion, then read the quaternion at 100 Hz."""
+        self.start_fusion(wire)
+        next_poll = time.monotonic()
+        while not self._stop.is_set():
+            reading = self.poll_once(wire)
+            if reading is not None:
+                self._emit([reading])
+            next_poll += self.poll_period
+            pause = next_poll - time.monotonic()
+            if pause > 0:
+                self._stop.wait(pause)
+            else:
+                next_poll = time.monotonic()  # late: poll now, no burst to catch up
+
+    def start_fusion(self, wire: Wire) -> None:
+        """BNO055: its chip id checked, CONFIG mode, then NDOF fusion (ImuError naming what
+        answered, or that nothing did)."""
         try:
             chip = self._transact(wire, bno055.read_request(bno055.CHIP_ID, 1), 1)
         except ImuError as error:
@@ -359,30 +379,26 @@ class SerialImu(_Health):
         time.sleep(bno055.TO_CONFIG_S)
         self._transact(wire, bno055.write_request(bno055.OPR_MODE, bytes([bno055.NDOF_MODE])))
         time.sleep(bno055.FROM_CONFIG_S)
-        index = 0
-        next_poll = time.monotonic()
-        request = bno055.read_request(bno055.QUATERNION, 8)
-        calib_request = bno055.read_request(bno055.CALIB_STAT, 1)
-        while not self._stop.is_set():
-            if index % BNO055_CALIB_EVERY == 0:  # how far its own calibration has come
-                status = self._transact(wire, calib_request, 1)
-                if status is not None:
-                    self.calibration = status[0]
-            data = self._transact(wire, request, 8)
-            if data is not None:
-                try:
-                    q = bno055.quaternion_from(data)
-                except ValueError:
-                    pass  # fusion not running yet: zeros
-                else:
-                    index += 1
-                    self._emit([ImuReading(q, self.clock(), index)])
-            next_poll += self.poll_period
-            pause = next_poll - time.monotonic()
-            if pause > 0:
-                self._stop.wait(pause)
-            else:
-                next_poll = time.monotonic()  # late: poll now, no burst to catch up
+        self._polls = 0
+
+    def poll_once(self, wire: Wire) -> ImuReading | None:
+        """BNO055, fusion started: one poll of its quaternion (and, every
+        ``BNO055_CALIB_EVERY`` polls, of its calibration status), stamped on arrival; None
+        while the fusion has no output yet (zeros). ImuError if it stops answering."""
+        if self._polls % BNO055_CALIB_EVERY == 0:  # how far its own calibration has come
+            status = self._transact(wire, _CALIB_REQUEST, 1)
+            if status is not None:
+                self.calibration = status[0]
+        self._polls += 1
+        data = self._transact(wire, _QUATERNION_REQUEST, 8)
+        if data is None:
+            return None
+        try:
+            q = bno055.quaternion_from(data)
+        except ValueError:
+            return None  # fusion not running yet: zeros
+        self._index += 1
+        return ImuReading(q, self.clock(), self._index)
 
     def _transact(self, wire: Wire, request: bytes, length: int | None = None) -> bytes | None:
         """Send ``request``, return a read's data (``length`` bytes) or None for a write's
@@ -466,6 +482,14 @@ class Wire:
         return data
 
     def send(self, request: bytes) -> None:
-        """Drop what is waiting in the input (a late reply to an earlier request), then write."""
-        self.port.reset_input_buffer()
-        self.port.write(request)
+        """Drop what is waiting in the input (a late reply to an earlier request), then write.
+        Directly, as pyserial's ``write`` would, without the ``select()`` it adds after."""
+        termios.tcflush(self.fd, termios.TCIFLUSH)
+        written, deadline = 0, time.monotonic() + BNO055_REPLY_S
+        while written < len(request):  # all at once, unless the output queue is full
+            try:
+                written += os.write(self.fd, request[written:])
+            except BlockingIOError:  # pyserial opens it non-blocking
+                if time.monotonic() > deadline:
+                    raise serial.SerialException("it takes no bytes") from None
+                select.select([], [self.fd], [], _WAKE_S)
