@@ -204,9 +204,8 @@ class SerialImu(_Health):
     """A ``SENSORS`` sensor on ``port`` (see the module docstring). ``clock`` stamps arrivals
     (default ``time.monotonic``); ``silence`` [s] is how long a quiet sensor is trusted;
     ``poll_period`` [s] paces a BNO055's reads (its fusion's 100 Hz; 0 for as fast as it
-    answers, as an emulator in lockstep with a simulation wants); ``on_reading`` and
-    ``on_fault`` are called in the thread with each reading and with the fault that ends it
-    (the process reader forwards them so, the moment they happen)."""
+    answers, as an emulator in lockstep with a simulation wants). The reader process drives
+    a BNO055's start-up and polls itself (:meth:`start_fusion`, :meth:`poll_once`)."""
 
     def __init__(
         self,
@@ -218,8 +217,6 @@ class SerialImu(_Health):
         silence: float = SILENCE_S,
         first_frame: float = FIRST_FRAME_S,
         poll_period: float = BNO055_PERIOD_S,
-        on_reading: Callable[[ImuReading], None] | None = None,
-        on_fault: Callable[[str], None] | None = None,
     ) -> None:
         super().__init__(
             sensor,
@@ -230,7 +227,6 @@ class SerialImu(_Health):
             first_frame=first_frame,
             poll_period=poll_period,
         )
-        self.on_reading, self.on_fault = on_reading, on_fault
         self.rvc = rvc.RvcParser() if sensor == "bno08x-rvc" else None
         self.bno055 = bno055.ResponseParser() if sensor == "bno055" else None
         self._consumed = 0  # bytes read and parsed, their frames taken
@@ -310,16 +306,11 @@ class SerialImu(_Health):
                 self._frames += len(readings)
             self._consumed += consumed
             self._arrived.notify_all()
-        if self.on_reading is not None:
-            for reading in readings:
-                self.on_reading(reading)
 
     def _fail(self, what: str) -> None:
         with self._arrived:
             self._error = what
             self._arrived.notify_all()
-        if self.on_fault is not None:
-            self.on_fault(what)
 
     def _run(self) -> None:
         port = self._serial
