@@ -90,20 +90,3 @@ def test_one_core_pins_every_thread_and_restores_them():
         assert os.sched_getaffinity(0) == {core}
     assert seen == [{core}]  # a thread started inside runs there too
     assert os.sched_getaffinity(0) == before
-
-
-def test_repeats_belongs_to_the_bus_suite(capsys):
-    from controller.cli import main
-
-    assert main(["bench", "sim", "--repeats", "3"]) == 2
-    assert "--repeats: only the bus suite takes it, not sim" in capsys.readouterr().err
-
-
-@pytest.mark.parametrize("count", ["0", "-2", "x"])
-def test_repeats_is_a_count_of_runs(count, capsys):
-    from controller.cli import main
-
-    with pytest.raises(SystemExit) as stop:
-        main(["bench", "bus", "--repeats", count])
-    assert stop.value.code == 2
-    assert f"expected a whole number of runs >= 1, got '{count}'" in capsys.readouterr().err

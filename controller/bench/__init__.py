@@ -2,7 +2,7 @@
 
 Usage::
 
-    gimbal bench quaternion|planner|sim|bus|video [--quick] [--repeats N (bus)]
+    gimbal bench quaternion|planner|sim|bus|video [--quick]
 
 These machines are shared and noisy, so no figure here is absolute: every suite runs its
 baselines interleaved with our code in the same process and reports ratios. Tests never assert
@@ -25,14 +25,13 @@ SUITES: dict[str, str] = {
 }
 
 
-def run(suite: str, quick: bool = False, out: TextIO | None = None, **options: object) -> int:
-    """Run one suite by name (``options``: the suite's own, as ``repeats`` of the bus's);
-    returns the process exit code."""
+def run(suite: str, quick: bool = False, out: TextIO | None = None) -> int:
+    """Run one suite by name; returns the process exit code."""
     import importlib
     import sys
 
     module = importlib.import_module(SUITES[suite])
-    module.main(quick=quick, out=out or sys.stdout, **options)
+    module.main(quick=quick, out=out or sys.stdout)
     return 0
 
 

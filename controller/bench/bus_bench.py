@@ -26,9 +26,8 @@ The emulator runs in a process of its own (as servos are hardware of their own: 
 loop gets its core to itself) with ``--wire-timing``: an instruction reaches the servos only
 once its bytes have crossed the line, after whatever was on it, and each reply is held for its
 own bytes, so no loop can beat the limit. The pty adds no USB latency, so a real FTDI adapter
-at latency timer 1 ms is slower by about 1 ms per read. Each loop is run five times
-(``--repeats``), alternating, and the best run counts (noise on a shared machine only ever
-slows a run; where its slow spells are many, more runs find a quiet one more surely).
+at latency timer 1 ms is slower by about 1 ms per read. Each loop is run five times,
+alternating, and the best run counts (noise on a shared machine only ever slows a run).
 Figures vary with the machine; the ratios mean the most.
 """
 
@@ -245,16 +244,11 @@ def emulator(baudrate: int) -> Iterator[str]:
             os.sched_setaffinity(0, set(cpus))
 
 
-def main(
-    quick: bool = False, out: TextIO | None = None, repeats: int | None = None
-) -> dict[str, Any]:
-    """Print the table; returns its figures. ``repeats``: runs of each loop (default 5, quick
-    1), the best counting."""
+def main(quick: bool = False, out: TextIO | None = None) -> dict[str, Any]:
     out = out or sys.stdout
     cycles = 300 if quick else 2000
     yaw = 5.0 if quick else 30.0
-    if repeats is None:
-        repeats = 1 if quick else 5
+    repeats = 1 if quick else 5
     figures: dict[str, Any] = {}
     print(
         "One cycle = Sync Write of 3 goals + Sync Read of 3 positions; emulator with wire "
