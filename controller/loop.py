@@ -451,9 +451,10 @@ def execute(
     taken = None
     announced = -1  # the last move segment ``pause`` was called for
     # Collections during the run scan only what the run makes. Python's full collection
-    # walks every object of the process: 50-80 ms in a test session's heap here, more in a
-    # notebook's, a stall the servos' 100 ms watchdog need not survive. Frozen, the objects
-    # there before the run are left alone; the run's own garbage is young and quick to free.
+    # walks every object of the process: up to 230 ms in this project's test session, a
+    # stall the servos' 100 ms watchdog does not survive (a notebook's heap is no smaller).
+    # Frozen, the objects there before the run are left alone; the run's own garbage is young
+    # and quick to free.
     frozen_before = gc.get_freeze_count() > 0  # a caller's freeze (before a fork) stays
     gc.freeze()
     try:
