@@ -39,8 +39,14 @@ def test_bench_bus_never_beats_the_wire():
     for sensor in ("bno08x-rvc", "bno055"):
         assert 0 < fastest[f"full+{sensor}"] <= fastest["limit"]
         assert 0 < fastest[f"bare beside {sensor}"] <= fastest["limit"]
-    assert not any("+" in key or "beside" in key for key in figures["1000000/plain"])
-    assert "full/bare" in out.getvalue() and "+ BNO055" in out.getvalue()
+        # Its cost inside one run: the rate of the phases with the reader running over those
+        # with it stopped (a noisy moment may tip it either way: a share, not a bound).
+        assert 0.2 < fastest[f"in-run share {sensor}"] < 5.0
+    assert not any(
+        "+" in key or "beside" in key or "share" in key for key in figures["1000000/plain"]
+    )
+    text = out.getvalue()
+    assert "full/bare" in text and "+ BNO055" in text and "inside one full-loop run" in text
 
 
 def test_bench_video_reports_both_formats_against_bare_rendering(tmp_path):

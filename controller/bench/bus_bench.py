@@ -20,7 +20,11 @@ its own too): what reading it costs the loop, as a share of the bare loop (the g
 90 %). Both run beside the emulator, whose own work (~1 % of the host's core here) a real sensor
 does not ask of the host: the ratio is the reading's cost, with one part of the emulator's still
 in it (a BNO055's emulator answers only when asked: its answers, ~0.5 % of that core, fall on
-the reading's side).
+the reading's side). These compare separate runs, and a shared machine's slow spell can cover
+one and miss the next (here such figures moved by up to ~15 % between bench runs, some above
+100 %); so the reading's cost to the full loop is measured again inside one run each
+(:func:`reading_share`): its reader process run and stopped in turn every half second, the
+loop's rate in the one phase as a share of the other.
 
 The emulator runs in a process of its own (as servos are hardware of their own: the host's
 loop gets its core to itself) with ``--wire-timing``: an instruction reaches the servos only
@@ -33,6 +37,7 @@ Figures vary with the machine; the ratios mean the most.
 
 from __future__ import annotations
 
+import bisect
 import contextlib
 import itertools
 import math
@@ -41,6 +46,7 @@ import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -123,27 +129,8 @@ def full_loop(
     ``turns``: the emulated gimbal's own saved turn counts (each emulator is a new gimbal);
     ``imu``: (sensor, port) of an IMU the loop reads too, as a run does (a reader process)."""
     cfg = load_config()
-    period = 1.0 / 4000  # never sleeps: the bus sets the pace
-    backend = DynamixelBackend(
-        cfg,
-        period,
-        port=port,
-        baudrate=baudrate,
-        fast_read=fast,
-        watchdog_s=0.5,
-        return_delay_zero=True,
-        turns=turns,
-    )
-    # As fast as the limits allow, in loop time at 4 kHz; at ~1 kHz it takes ~4x longer.
-    half = math.radians(yaw_deg) / 2
-    q = (math.cos(half), 0.0, 0.0, math.sin(half))
-    tour = Tour(
-        name="bench",
-        description=None,
-        source="<bench>",
-        start=(1.0, 0.0, 0.0, 0.0),
-        waypoints=(Waypoint(index=1, q=q, hold=0.0),),
-    )
+    backend = _backend(port, baudrate, fast, turns)
+    tour = _yaw_tour(yaw_deg)
     with contextlib.ExitStack() as stack:
         sensor = None
         if imu is not None:
@@ -156,24 +143,117 @@ def full_loop(
         return _full_loop(backend, cfg, tour, (sensor, imu_cfg) if sensor is not None else None)
 
 
-def _full_loop(backend: DynamixelBackend, cfg: Any, tour: Tour, imu: Any) -> tuple[float, int]:
+def _backend(port: str, baudrate: int, fast: bool, turns: TurnStore) -> DynamixelBackend:
+    """The full loop's backend: a period so short it never sleeps (the bus sets the pace)."""
+    return DynamixelBackend(
+        load_config(),
+        1.0 / 4000,
+        port=port,
+        baudrate=baudrate,
+        fast_read=fast,
+        watchdog_s=0.5,
+        return_delay_zero=True,
+        turns=turns,
+    )
+
+
+def _yaw_tour(yaw_deg: float) -> Tour:
+    """One move, a yaw of ``yaw_deg`` (as fast as the limits allow: at ~1 kHz in loop time at
+    4 kHz it takes ~4x longer)."""
+    half = math.radians(yaw_deg) / 2
+    return Tour(
+        name="bench",
+        description=None,
+        source="<bench>",
+        start=(1.0, 0.0, 0.0, 0.0),
+        waypoints=(Waypoint(index=1, q=(math.cos(half), 0.0, 0.0, math.sin(half)), hold=0.0),),
+    )
+
+
+def _full_loop(
+    backend: DynamixelBackend,
+    cfg: Any,
+    tour: Tour,
+    imu: Any,
+    settle: float = 0.0,
+    ends: list[float] | None = None,
+) -> tuple[float, int]:
+    """``ends``: filled with each tick's end (perf_counter) [s]."""
+    ends = [] if ends is None else ends
     with tempfile.TemporaryDirectory() as tmp, backend as b:
         traj = plan(tour, cfg.motion_limits(), cfg.gimbal(), start_joints=b.read().position)
         # The loop's ticks alone, from the first tick's end to the last one's, as the bare
         # loop's clock runs only over its cycles: the connect checks and torque-on before the
         # first tick (~2 % of a run at 4 Mbps) are no part of the cycle.
-        ends: list[float] = []
         with RunLog(Path(tmp) / "bench.csv", {}, extra=("imu",) if imu else ()) as log:
             result = execute(
                 traj,
                 b,
                 cfg.gimbal(),
                 log,
-                settle=0.0,
+                settle=settle,
                 on_tick=lambda _: ends.append(time.perf_counter()),
                 imu=imu,
             )
     return (len(ends) - 1) / (ends[-1] - ends[0]), result.ticks
+
+
+#: How long the reader runs, then stands, in turn, in :func:`reading_share` [s]; the ticks of
+#: a phase's first ``_SETTLE_S`` are not counted (the scheduler and caches catch up).
+PHASE_S, _SETTLE_S = 0.5, 0.05
+
+
+def reading_share(
+    port: str, baudrate: int, fast: bool, sensor: str, turns: TurnStore, seconds: float
+) -> tuple[float, int]:
+    """The full loop's rate while an IMU's reader process runs, as a share of its rate while the
+    reader stands (SIGSTOP), alternating every ``PHASE_S`` inside one run of ``seconds`` at a
+    held pose: (best phase's rate of the one / of the other, phases of each). Separate runs
+    compare moments of a shared machine, whose slow spells can cover a whole run; inside one
+    run each spell falls on both. A stopped reader reads nothing, as a loop without an IMU
+    does (the loop still looks for news: one load a tick); its emulator goes on as beside the
+    bare loop: a BNO055's waits to be asked, a BNO08x's streams into the pty."""
+    from controller.config import ImuConfig
+    from controller.imu.process import ImuProcess
+
+    cfg = load_config()
+    backend = _backend(port, baudrate, fast, turns)
+    tour = _yaw_tour(0.5)
+    ends: list[float] = []
+    phases: list[tuple[float, bool]] = []  # (when, reader running), in order
+    stop = threading.Event()
+    with imu_emulator(sensor) as imu_port, ImuProcess(sensor, imu_port, silence=math.inf) as imu:
+        pid = imu.pid
+        assert pid is not None
+
+        def alternate() -> None:
+            running = True
+            while not stop.wait(PHASE_S):
+                running = not running
+                os.kill(pid, signal.SIGCONT if running else signal.SIGSTOP)
+                phases.append((time.perf_counter(), running))
+            os.kill(pid, signal.SIGCONT)
+
+        switcher = threading.Thread(target=alternate, name="reader phases", daemon=True)
+        phases.append((time.perf_counter(), True))
+        switcher.start()
+        try:
+            imu_cfg = ImuConfig(sensor=sensor, port=imu_port)
+            _full_loop(backend, cfg, tour, (imu, imu_cfg), settle=seconds, ends=ends)
+        finally:
+            stop.set()
+            switcher.join()
+    best: dict[bool, float] = {True: 0.0, False: 0.0}
+    counted = {True: 0, False: 0}
+    for (start, running), (end, _) in itertools.pairwise([*phases, (math.inf, False)]):
+        a = bisect.bisect_left(ends, start + _SETTLE_S)
+        b = bisect.bisect_left(ends, end)
+        if b - a > 10:
+            best[running] = max(best[running], (b - a - 1) / (ends[b - 1] - ends[a]))
+            counted[running] += 1
+    if not (best[True] and best[False]):
+        raise RuntimeError(f"reading share: too few ticks in a phase ({counted})")
+    return best[True] / best[False], min(counted.values())
 
 
 @contextlib.contextmanager
@@ -249,6 +329,8 @@ def main(quick: bool = False, out: TextIO | None = None) -> dict[str, Any]:
     cycles = 300 if quick else 2000
     yaw = 5.0 if quick else 30.0
     repeats = 1 if quick else 5
+    in_run_s = 1.5 if quick else 8.0
+    in_run: list[str] = []  # the second table's rows
     figures: dict[str, Any] = {}
     print(
         "One cycle = Sync Write of 3 goals + Sync Read of 3 positions; emulator with wire "
@@ -293,6 +375,10 @@ def main(quick: bool = False, out: TextIO | None = None) -> dict[str, Any]:
                             imu = (sensor, imu_port)
                             rate = full_loop(port, baud, fast, next(targets), turns, imu)[0]
                             reading[sensor].append(rate)
+                # The same reading's cost to the full loop alone, inside one run each.
+                shares = {
+                    s: reading_share(port, baud, fast, s, turns, in_run_s)[0] for s in sensors
+                }
                 bare, full_rate = max(bares), max(fulls)
                 with_imu = {s: f"{max(reading[s]) / max(beside[s]):9.0%}" for s in sensors}
             limit = limit_hz(baud, fast)
@@ -304,7 +390,14 @@ def main(quick: bool = False, out: TextIO | None = None) -> dict[str, Any]:
                 "full": full_rate,
                 **{f"bare beside {s}": max(beside[s]) for s in sensors},
                 **{f"full+{s}": max(reading[s]) for s in sensors},
+                **{f"in-run share {s}": shares[s] for s in sensors},
             }
+            in_run.append(
+                f"  {baud:>9}  {name:5}  "
+                + "  ".join(
+                    f"{shares[s]:8.1%}" if s in shares else f"{'—':>8}" for s in IMU_SENSORS
+                )
+            )
             print(
                 f"  {baud:>9}  {name:5}  {cycle_bytes(fast=fast):>5}  {limit:6.0f} Hz  "
                 f"{bare:6.0f} Hz ({bare / limit:4.0%})  "
@@ -318,6 +411,20 @@ def main(quick: bool = False, out: TextIO | None = None) -> dict[str, Any]:
         "loop's extra time per cycle over the bare loop; + BNO08x, + BNO055: the full loop "
         "reading an IMU too (its reader in a process of its own, as a run's), as % of the bare "
         "loop, both beside the IMU's emulator, which a real sensor does not need)",
+        file=out,
+    )
+    print(
+        f"Reading an IMU, inside one full-loop run each ({in_run_s:g} s at a held pose, its "
+        f"reader process run and stopped in turn, {PHASE_S:g} s each): the loop's rate while "
+        "it runs, as % of its rate while it stands (best phase of each).",
+        file=out,
+    )
+    print(f"  {'baud':>9}  {'read':5}  {'BNO08x':>8}  {'BNO055':>8}", file=out)
+    for line in in_run:
+        print(line, file=out)
+    print(
+        "  (each slow spell of a shared machine falls on both phases alike, which separate "
+        "runs cannot promise: the + columns above move by up to ~15 % between bench runs here)",
         file=out,
     )
     return figures
