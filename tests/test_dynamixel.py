@@ -17,7 +17,7 @@ from controller.config import load_config
 from controller.dynamixel import control_table as ct
 from controller.dynamixel.backend import DynamixelBackend, ServoJoint
 from controller.dynamixel.tools import reboot, scan
-from controller.errors import CommunicationError, ConfigError, HardwareFaultError, TrackingError
+from controller.errors import CommunicationError, ConfigError, HardwareFaultError
 from controller.gimbal import Gimbal
 from controller.scalar import angle
 from controller.session import run_tour
@@ -132,32 +132,17 @@ def test_a_normal_end_lets_the_last_goal_be_reached(tmp_path):
 
 
 @pytest.mark.watchdog
-def _log_tail(path: Path, rows: int = 30) -> str:
-    """The run log's last rows, the columns that show a servo falling behind (for a failure)."""
-    import csv
-
-    with path.open() as f:
-        log = list(csv.DictReader(f))
-    names = ("t", "t_read", "cmd_0", "meas_0", "plan_0", "cmd_1", "meas_1", "plan_1")
-    lines = [" ".join(f"{n:>8}" for n in names)]
-    lines += [" ".join(f"{float(r[n]):8.3f}" for n in names) for r in log[-rows:]]
-    return "\n".join(lines)
-
-
 def test_on_exit_hold_keeps_torque_and_disarms_the_watchdog(emu, tmp_path):
     cfg = config_with(tmp_path, {'on_exit = "release"': 'on_exit = "hold"'})
-    try:
-        outcome = run_tour(
-            short_tour(tmp_path),
-            cfg,
-            backend="dynamixel",
-            port=emu.port,
-            rate_hz=100,
-            log=tmp_path / "run.csv",
-            settle=0.1,
-        )
-    except TrackingError as error:  # seen once in a whole suite, not reproduced: keep the evidence
-        pytest.fail(f"{error}\n{_log_tail(tmp_path / 'run.csv')}")
+    outcome = run_tour(
+        short_tour(tmp_path),
+        cfg,
+        backend="dynamixel",
+        port=emu.port,
+        rate_hz=100,
+        log=tmp_path / "run.csv",
+        settle=0.1,
+    )
     assert outcome.result.status == "ok"
     assert [emu.value(i, "Torque_Enable") for i in IDS] == [1, 1, 1]
     # Disarmed: without it the servos would trip 100 ms after the host went quiet.

@@ -181,6 +181,9 @@ def _joint_values(values: Joints, name: str) -> Joints:
 
 
 _TICKS_PER_RAD = ct.TICKS_PER_REV / (2.0 * math.pi)
+#: A silence this share of the watchdog time or longer and the servos are asked whether it
+#: tripped (short of the time itself: the host's clock and the servo's need not agree).
+_WATCHDOG_LOOK = 0.8
 
 
 class _Reading(NamedTuple):
@@ -758,7 +761,7 @@ class DynamixelBackend:
         # The host stalled since the tick's read went out (the loop's work overlaps its
         # replies): tripped servos would refuse this goal without a word (a Sync Write has no
         # reply), and the run would go on against servos that stopped.
-        if now - self.bus.last_traffic >= 0.8 * self._watchdog_s:
+        if now - self.bus.last_traffic >= _WATCHDOG_LOOK * self._watchdog_s:
             self._check_watchdog()
         self.bus.sync_write(*_GOAL_POSITION, goal, "Goal Position", packet)
         self._goal = goal
@@ -941,7 +944,7 @@ class DynamixelBackend:
         # The gap now, or a longer one between two instructions since the last look: a stall
         # after the tick's Sync Read went out ends with its replies taken as if fresh.
         silence = max(time.monotonic() - bus.last_traffic, bus.longest_silence)
-        if silence < 0.8 * self._watchdog_s and not force:
+        if silence < _WATCHDOG_LOOK * self._watchdog_s and not force:
             return
         bus.longest_silence = 0.0
         for j in self.joints:

@@ -28,12 +28,13 @@ one clock for every process of the machine, so its stamps are in the parent's cl
 to its stdout records of a 2-byte length, a kind and the payload; each record is one
 ``write()`` of at most ``PIPE_BUF`` bytes, which a pipe delivers whole. Kinds: ``O`` the port is
 open; ``B`` a BNO08x's bytes as read, after their stamp; ``R`` a BNO055 reading (t, q, index)
-with the parser's counts; ``S`` the counts alone (they change without a reading: garbage, a
-wrong baud rate); ``C`` a BNO055's calibration status byte, when it changes; ``F`` the reader's
-fault (the port gone, no BNO055); ``E`` a whole error message (the port would not open). A
-full pipe (a parent that stopped reading) drops records rather than stall the child's stamps:
-the parent wants the newest reading. The child counts what it dropped (:class:`_News`), and
-the parent then passes over what the pipe held, stale by then (see ``_drain``).
+with the parser's counts; ``S`` a BNO055's counts alone (a poll that brought no reading:
+garbage, a wrong baud rate); ``C`` a BNO055's calibration status byte, when it changes; ``F``
+the reader's fault (the port gone, no BNO055); ``E`` a whole error message (the port would
+not open). A full pipe (a parent that stopped reading) drops records rather than stall the
+child's stamps: the parent wants the newest reading. The child counts what it dropped
+(:class:`_News`), and the parent then passes over what the pipe held, stale by then (see
+``_drain``).
 
 Its end: the child stops when its stdin closes, which ``close()`` does and the parent's death
 does too: no orphan keeps the port. It runs in a process group of its own, so a Ctrl-C at the
