@@ -232,15 +232,22 @@ def test_the_emulators_history_interpolates_between_samples():
 
 
 def _filled_pty() -> tuple[int, serial.Serial, Wire]:
-    """A pty whose far end reads nothing: its slave's output queue is filled to the brim."""
+    """A pty whose far end reads nothing: its queues filled to the brim. The kernel moves what
+    the slave holds to the master's side in the background, so a write refused now may be
+    taken a moment later: filled until a pause after a refusal frees no room for one byte."""
     master, slave = os.openpty()
     port = serial.Serial(os.ttyname(slave), 115_200, timeout=0.02)
     os.close(slave)
     wire = Wire(port)
-    with contextlib.suppress(BlockingIOError):
-        while True:
-            os.write(wire.fd, b"\x00" * 256)
-    return master, port, wire
+    while True:
+        taken = 0
+        for size in (256, 1):
+            with contextlib.suppress(BlockingIOError):
+                while True:
+                    taken += os.write(wire.fd, b"\x00" * size)
+        if not taken:
+            return master, port, wire
+        time.sleep(0.05)  # for the kernel's move to the master's side
 
 
 def test_a_request_into_a_full_output_queue_goes_out_whole_once_there_is_room():
